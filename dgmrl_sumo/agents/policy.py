@@ -1,0 +1,102 @@
+"""Trained policies as drivers: load a run's checkpoint and act deterministically."""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from dgmrl_sumo.errors import UserInputError
+from dgmrl_sumo.paths import display
+
+
+def env_kwargs_of(config: dict) -> dict[str, Any]:
+    """Env options a policy was trained with (graph size, radius, tau, density)."""
+    env = config.get("env", {})
+    kwargs = {k: env[k] for k in ("n_nodes", "radius", "tau") if k in env}
+    if env.get("density"):
+        kwargs["density"] = env["density"]
+    return kwargs
+
+
+class AgentPolicy:
+    """A learned agent behind the reference-driver interface (deterministic actions)."""
+
+    def __init__(self, agent, config: dict, source: Path) -> None:
+        self.agent = agent
+        self.config = config
+        self.source = source
+        self.env_kwargs = env_kwargs_of(config)
+
+    def reset(self, seed: int) -> None:
+        pass
+
+    def act(self, obs: dict[str, np.ndarray]) -> np.ndarray:
+        return self.agent.act(obs, deterministic=True)
+
+
+class PriorPolicy:
+    """The expert prior itself driving (its mixture mean)."""
+
+    def __init__(self, prior, env_kwargs: dict | None = None) -> None:
+        self.prior = prior
+        self.env_kwargs = dict(env_kwargs or {})
+
+    def reset(self, seed: int) -> None:
+        pass
+
+    def act(self, obs):
+        return np.asarray(self.prior.act(obs, deterministic=True), dtype=np.float32)
+
+
+def checkpoint_of_run(run: str | Path) -> Path:
+    """A run folder's best.pt (last.pt if no best yet)."""
+    run = Path(run)
+    for name in ("best.pt", "last.pt"):
+        path = run / "checkpoints" / name
+        if path.is_file():
+            return path
+    raise UserInputError(f"{display(run)}: no checkpoints/best.pt or last.pt (is it a training run folder?)")
+
+
+def load_policy(run: str | Path | None = None, checkpoint: str | Path | None = None,
+                prior: str | Path | None = None, device: str = "cpu"):
+    """A policy from a run folder, a checkpoint file, or a prior file."""
+    from dgmrl_sumo.agents.common import load_checkpoint
+
+    if prior is not None:
+        from dgmrl_sumo.agents.prior import ExpertPrior
+
+        return PriorPolicy(ExpertPrior.load(prior, device=device))
+    if checkpoint is None:
+        if run is None:
+            raise UserInputError("policy: give a run folder or a checkpoint")
+        checkpoint = checkpoint_of_run(run)
+    checkpoint = Path(checkpoint)
+    if not checkpoint.is_file():
+        raise UserInputError(f"{display(checkpoint)}: no such checkpoint")
+    ck = load_checkpoint(checkpoint)
+    if not isinstance(ck, dict) or "config" not in ck or "agent" not in ck:
+        raise UserInputError(f"{display(checkpoint)}: not a dgmrl_sumo training checkpoint")
+    config = ck["config"]
+    run_dir = checkpoint.parent.parent
+    if config.get("family") == "ppo":
+        from dgmrl_sumo.agents.ppo import load_ppo_agent
+
+        agent = load_ppo_agent(ck, device)
+        return AgentPolicy(agent, config, checkpoint)
+    from dgmrl_sumo.agents.common import plain_to_spec
+    from dgmrl_sumo.train import build_agent
+
+    prior_obj = None
+    if config["sac"]["use_prior"]:
+        from dgmrl_sumo.agents.prior import ExpertPrior
+
+        prior_file = run_dir / "prior.pt"
+        if not prior_file.is_file():
+            raise UserInputError(f"{display(prior_file)}: the run's expert prior is missing")
+        prior_obj = ExpertPrior.load(prior_file, device=device)
+    agent = build_agent(config, plain_to_spec(ck["agent"]["obs_spec"]), prior_obj, device)
+    agent.load_state_dict(ck["agent"])
+    agent.eval()
+    return AgentPolicy(agent, config, checkpoint)

@@ -1,0 +1,383 @@
+"""SAC with a V network, regularised towards an expert prior by KL (paper eqs. 13-19).
+
+DGMRL and EPRL are this agent with different encoders (both/stc_dgnn/attention vs image).
+Without a prior it is plain SAC (entropy form), used by the sac_lstm baseline.
+
+Losses for a batch (s, a, r, s', d) with d = terminated (truncated steps bootstrap):
+
+    Q_i:   (Q_i(s, a) - (r + gamma (1 - d) V_target(s')))^2                       (eq. 13)
+    V:     1/2 (V(s) - [min_i Q_i(s, a~pi) - alpha P(s)])^2                       (eq. 14/18)
+    actor: alpha P(s) - min_i Q_i(s, a~pi)  (reparameterised a)                   (eq. 15/19)
+
+with P(s) = KL(pi(.|s) || prior(.|s)) in closed form between diagonal Gaussians (prior mode) or
+P(s) = log pi(a|s) (entropy mode). alpha is fixed (EPRL: 0.002) or tuned: to a KL budget
+(``kl_target``) in prior mode, to ``target_entropy`` in entropy mode.
+
+Actions. Prior mode: the policy is an unsquashed Gaussian whose mean is tanh-bounded (so the KL to
+the Gaussian prior stays exact); sampled actions are clipped to [-1, 1] before they reach the env,
+the buffer, and Q (Q is learned on the actions the env executed). Entropy mode: tanh-squashed
+Gaussian (standard SAC, log-prob with the tanh correction); ``squash`` can override.
+
+Shared encoder (speed; the method's losses are unchanged): one critic encoder is trained by the Q
+and V losses and feeds Q1, Q2 and V; its polyak copy (with V's copy) is V_target. The actor reads
+the critic features detached (as in SAC-AE / DrQ), so one update runs the encoder forward+backward
+once on s and the target encoder forward once on s'. ``actor_encoder="separate"`` gives the actor
+its own encoder (trained by the actor loss) instead. The prior's mean/std can be cached per frame
+in the replay buffer (``buffer_extras()``, ``prior_stats()``): the prior is frozen, so cached values
+are exact and save the K member forwards per update.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from dgmrl_sumo.agents.buffer import Batch
+from dgmrl_sumo.agents.common import (
+    graph_dims,
+    make_adam,
+    obs_spec,
+    obs_to_tensors,
+    polyak_update,
+    resolve_device,
+    set_requires_grad,
+    spec_to_plain,
+)
+from dgmrl_sumo.agents.distributions import gaussian_log_prob, kl_diag_gaussians
+from dgmrl_sumo.agents.prior import ExpertPrior
+from dgmrl_sumo.errors import UserInputError
+from dgmrl_sumo.models import EncoderConfig, build_encoder
+from dgmrl_sumo.models.heads import GaussianPolicyHead, QHead, VHead, mlp
+
+PRIOR_MEAN, PRIOR_STD = "prior_mean", "prior_std"
+LOG_STD_MIN, LOG_STD_MAX = -5.0, 2.0
+
+
+@dataclass
+class SACKLConfig:
+    """Hyper-parameters (paper / EPRL defaults). ``buffer_size``, ``warmup_steps`` and
+    ``updates_per_step`` are read by the trainer."""
+
+    lr: float = 5e-5
+    actor_lr: float | None = None  # None: same as lr
+    gamma: float = 0.99
+    tau: float = 5e-3
+    batch_size: int = 32
+    buffer_size: int = 20_000
+    warmup_steps: int = 5_000
+    updates_per_step: int = 1
+    alpha: float = 0.002  # initial value when auto_alpha
+    auto_alpha: bool = False
+    kl_target: float = 1.0  # KL budget (nats per step) for auto alpha with a prior
+    target_entropy: float | None = None  # entropy mode, auto alpha; None: -act_dim
+    alpha_lr: float = 3e-4
+    hidden: tuple[int, ...] = (256, 256)
+    min_std: float = 1e-2
+    squash: bool | None = None  # None: True without a prior, False with one
+    actor_encoder: str = "detached"  # "detached" critic features or "separate" encoder
+    grad_clip: float | None = None  # max grad norm per optimiser, None = off
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        self.hidden = tuple(int(h) for h in self.hidden)
+        if self.actor_encoder not in ("detached", "separate"):
+            raise UserInputError(f"agent.actor_encoder: unknown value {self.actor_encoder!r} "
+                                 "(choose from 'detached', 'separate')")
+        if self.alpha <= 0 and self.auto_alpha:
+            raise UserInputError("agent.alpha: must be > 0 with auto_alpha")
+        if self.alpha < 0:
+            raise UserInputError(f"agent.alpha: must be >= 0, got {self.alpha}")
+        if not 0 < self.tau <= 1 or not 0 <= self.gamma <= 1:
+            raise UserInputError("agent: need 0 < tau <= 1 and 0 <= gamma <= 1")
+        for name in ("batch_size", "buffer_size", "updates_per_step"):
+            if int(getattr(self, name)) < 1:
+                raise UserInputError(f"agent.{name}: must be >= 1, got {getattr(self, name)!r}")
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any] | None) -> SACKLConfig:
+        """From a yaml mapping; unknown keys raise UserInputError."""
+        data = dict(data or {})
+        known = [f.name for f in dataclasses.fields(cls)]
+        for key in data:
+            if key not in known:
+                raise UserInputError(f"agent.{key}: unknown key (known: {', '.join(known)})")
+        return cls(**data)
+
+    def to_dict(self) -> dict[str, Any]:
+        d = dataclasses.asdict(self)
+        d["hidden"] = list(self.hidden)
+        return d
+
+
+class SquashedGaussianHead(nn.Module):
+    """(mean, std) of the pre-tanh Gaussian: unbounded mean, log-std clamped to [-5, 2]."""
+
+    def __init__(self, in_dim: int, act_dim: int, hidden: tuple[int, ...]):
+        super().__init__()
+        self.net = mlp(in_dim, 2 * act_dim, hidden)
+
+    def forward(self, features: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        mean, log_std = self.net(features).chunk(2, dim=-1)
+        return mean, log_std.clamp(LOG_STD_MIN, LOG_STD_MAX).exp()
+
+
+class SACKL:
+    """SAC (twin Q, V, target V, Gaussian policy) with KL(pi || prior) or entropy regulariser.
+
+    Args:
+        obs_space: gymnasium Dict space (or ``{key: (shape, dtype)}``) of one observation.
+        act_dim: action size (2).
+        encoder_cfg: the scene encoder (DGMRL: both/stc_dgnn/attention; EPRL: image).
+        cfg: :class:`SACKLConfig`.
+        prior: a fitted :class:`ExpertPrior` (frozen here), or None for plain SAC.
+        device: "cpu", "cuda" or "auto".
+    """
+
+    def __init__(self, obs_space: Any, act_dim: int, encoder_cfg: EncoderConfig | None = None,
+                 cfg: SACKLConfig | None = None, prior: ExpertPrior | None = None,
+                 device: str | torch.device = "cpu"):
+        self.spec = obs_spec(obs_space)
+        self.act_dim = int(act_dim)
+        self.encoder_cfg = encoder_cfg or EncoderConfig()
+        self.cfg = cfg or SACKLConfig()
+        self.device = resolve_device(device)
+        self.prior = prior
+        self.squash = (prior is None) if self.cfg.squash is None else bool(self.cfg.squash)
+        if prior is not None and self.squash:
+            raise UserInputError("agent.squash: the KL to the prior needs an unsquashed policy")
+        if prior is not None:
+            if prior.act_dim != self.act_dim:
+                raise UserInputError(f"prior: act_dim {prior.act_dim} != {self.act_dim}")
+            prior.to_device(self.device).eval()
+            set_requires_grad([prior], False)
+        cfg = self.cfg
+        f_dim, n_nodes = graph_dims(self.spec)
+
+        with torch.random.fork_rng(devices=[]):
+            torch.manual_seed(cfg.seed)
+            self.encoder = build_encoder(self.encoder_cfg, f_dim, n_nodes)
+            d = self.encoder.out_dim
+            self.q1 = QHead(d, self.act_dim, cfg.hidden)
+            self.q2 = QHead(d, self.act_dim, cfg.hidden)
+            self.v = VHead(d, cfg.hidden)
+            self.actor_encoder = (build_encoder(self.encoder_cfg, f_dim, n_nodes)
+                                  if cfg.actor_encoder == "separate" else None)
+            if self.squash:
+                self.actor = SquashedGaussianHead(d, self.act_dim, cfg.hidden)
+            else:
+                self.actor = GaussianPolicyHead(d, self.act_dim, cfg.hidden, cfg.min_std)
+        self.encoder_target = copy.deepcopy(self.encoder)
+        self.v_target = copy.deepcopy(self.v)
+        set_requires_grad([self.encoder_target, self.v_target], False)
+        self.nets = nn.ModuleDict({
+            "encoder": self.encoder, "q1": self.q1, "q2": self.q2, "v": self.v,
+            "encoder_target": self.encoder_target, "v_target": self.v_target,
+            "actor": self.actor})
+        if self.actor_encoder is not None:
+            self.nets["actor_encoder"] = self.actor_encoder
+        self.nets.to(self.device)
+
+        self.critic_params = [p for m in (self.encoder, self.q1, self.q2, self.v)
+                              for p in m.parameters()]
+        actor_mods = [self.actor] + ([self.actor_encoder] if self.actor_encoder else [])
+        self.actor_params = [p for m in actor_mods for p in m.parameters()]
+        self.critic_opt = make_adam(self.critic_params, cfg.lr)
+        self.actor_opt = make_adam(self.actor_params, cfg.actor_lr or cfg.lr)
+        self.log_alpha = torch.tensor(float(np.log(max(cfg.alpha, 1e-30))), device=self.device,
+                                      requires_grad=cfg.auto_alpha)
+        self._alpha_fixed = torch.tensor(float(cfg.alpha), device=self.device)
+        self.alpha_opt = (torch.optim.Adam([self.log_alpha], lr=cfg.alpha_lr)
+                          if cfg.auto_alpha else None)
+        self.target_entropy = (float(-self.act_dim) if cfg.target_entropy is None
+                               else float(cfg.target_entropy))
+        self.obs_keys = tuple(self.encoder.obs_keys)
+        self.generator = torch.Generator().manual_seed(cfg.seed + 7)  # act() sampling
+        self.n_updates = 0
+
+    # ------------------------------------------------------------------ helpers
+    @property
+    def alpha(self) -> float:
+        """Current temperature (exactly cfg.alpha when fixed)."""
+        return float(self.cfg.alpha) if not self.cfg.auto_alpha else float(self.log_alpha.detach().exp())
+
+    def _alpha_t(self) -> torch.Tensor:
+        if self.cfg.auto_alpha:
+            return self.log_alpha.exp().detach()
+        return self._alpha_fixed
+
+    def _policy(self, obs_t: Mapping[str, torch.Tensor], feat: torch.Tensor | None = None):
+        if self.actor_encoder is not None:
+            feat = self.actor_encoder(obs_t)
+        elif feat is None:
+            feat = self.encoder(obs_t)
+        return self.actor(feat)
+
+    def _sample(self, mean: torch.Tensor, std: torch.Tensor, eps: torch.Tensor):
+        """(action for Q and the env, its log-prob under the policy)."""
+        u = mean + std * eps
+        if self.squash:
+            a = torch.tanh(u)
+            # log(1 - tanh(u)^2) written stably
+            corr = (2.0 * (np.log(2.0) - u - F.softplus(-2.0 * u))).sum(-1)
+            return a, gaussian_log_prob(u, mean, std) - corr
+        return u.clamp(-1.0, 1.0), gaussian_log_prob(u, mean, std)
+
+    def buffer_extras(self) -> dict[str, tuple[int, ...]]:
+        """Per-frame extras for ReplayBuffer(extras=...) to cache the prior ({} without one)."""
+        return {} if self.prior is None else {PRIOR_MEAN: (self.act_dim,),
+                                               PRIOR_STD: (self.act_dim,)}
+
+    def prior_stats(self, obs: Mapping[str, Any]) -> dict[str, np.ndarray]:
+        """Prior mean/std of a batch of numpy observations, for the buffer's extras."""
+        if self.prior is None:
+            return {}
+        mean, std = self.prior.distribution(obs)
+        return {PRIOR_MEAN: mean.cpu().numpy(), PRIOR_STD: std.cpu().numpy()}
+
+    # ------------------------------------------------------------------ acting
+    @torch.no_grad()
+    def act(self, obs: Mapping[str, Any], deterministic: bool = False) -> np.ndarray:
+        """Actions in [-1, 1] for numpy observations: batched (n, ...) -> (n, act_dim),
+        a single observation -> (act_dim,). Deterministic = the policy mean (tanh'd if squash)."""
+        t, unbatched = obs_to_tensors(obs, self.obs_keys, self.spec, self.device)
+        mean, std = self._policy(t)
+        if deterministic:
+            a = torch.tanh(mean) if self.squash else mean.clamp(-1.0, 1.0)
+        else:
+            eps = torch.randn(mean.shape, generator=self.generator).to(self.device)
+            a, _ = self._sample(mean, std, eps)
+        a = a.cpu().numpy().astype(np.float32)
+        return a[0] if unbatched else a
+
+    # ------------------------------------------------------------------ learning
+    def _prior_dist(self, batch: Batch, obs: Mapping[str, torch.Tensor]):
+        if PRIOR_MEAN in batch.extras and PRIOR_STD in batch.extras:
+            return (batch.extras[PRIOR_MEAN].to(self.device),
+                    batch.extras[PRIOR_STD].to(self.device))
+        return self.prior.distribution(obs)
+
+    def update(self, batch: Batch) -> dict[str, float]:
+        """One gradient step of critic (Q1, Q2, V, encoder), actor and alpha; polyak target."""
+        dev = self.device
+        keys = set(self.obs_keys) | (set(self.prior.obs_keys) if self.prior else set())
+        obs = {k: batch.obs[k].to(dev, non_blocking=True) for k in keys if k in batch.obs}
+        next_obs = {k: batch.next_obs[k].to(dev, non_blocking=True) for k in self.obs_keys}
+        act = batch.actions.to(dev)
+        rew = batch.rewards.to(dev).reshape(-1)
+        done = batch.dones.to(dev).reshape(-1).float()
+        alpha = self._alpha_t()
+
+        feat = self.encoder(obs)
+        with torch.no_grad():
+            v_next = self.v_target(self.encoder_target(next_obs))
+            q_target = rew + self.cfg.gamma * (1.0 - done) * v_next
+        q1, q2 = self.q1(feat, act), self.q2(feat, act)
+        q_loss = F.mse_loss(q1, q_target) + F.mse_loss(q2, q_target)
+
+        mean, std = self._policy(obs, feat.detach())
+        a_pi, log_pi = self._sample(mean, std, torch.randn_like(mean))
+        if self.prior is not None:
+            p_mean, p_std = self._prior_dist(batch, obs)
+            penalty = kl_diag_gaussians(mean, std, p_mean, p_std)
+        else:
+            penalty = log_pi
+        # Q heads frozen here: the actor loss moves only the actor; the V target is detached
+        set_requires_grad([self.q1, self.q2], False)
+        fd = feat.detach()
+        q_pi = torch.min(self.q1(fd, a_pi), self.q2(fd, a_pi))
+        set_requires_grad([self.q1, self.q2], True)
+        v_target = (q_pi - alpha * penalty).detach()
+        v = self.v(feat)
+        v_loss = 0.5 * F.mse_loss(v, v_target)
+        actor_loss = (alpha * penalty - q_pi).mean()
+
+        self.critic_opt.zero_grad(set_to_none=True)
+        self.actor_opt.zero_grad(set_to_none=True)
+        (q_loss + v_loss + actor_loss).backward()  # disjoint parameter sets: one backward
+        if self.cfg.grad_clip:
+            nn.utils.clip_grad_norm_(self.critic_params, self.cfg.grad_clip)
+            nn.utils.clip_grad_norm_(self.actor_params, self.cfg.grad_clip)
+        self.critic_opt.step()
+        self.actor_opt.step()
+
+        stats = [q_loss.detach(), v_loss.detach(), actor_loss.detach(), q1.detach().mean(),
+                 penalty.detach().mean(), std.detach().mean()]
+        if self.alpha_opt is not None:
+            if self.prior is not None:  # raise alpha while the KL exceeds its budget
+                alpha_loss = self.log_alpha * (self.cfg.kl_target - penalty.detach().mean())
+            else:
+                alpha_loss = -self.log_alpha * (penalty.detach() + self.target_entropy).mean()
+            self.alpha_opt.zero_grad(set_to_none=True)
+            alpha_loss.backward()
+            self.alpha_opt.step()
+        polyak_update(self.encoder, self.encoder_target, self.cfg.tau)
+        polyak_update(self.v, self.v_target, self.cfg.tau)
+        self.n_updates += 1
+        vals = torch.stack(stats).tolist()  # one device sync
+        out = dict(zip(("q_loss", "v_loss", "actor_loss", "q_mean",
+                        "kl" if self.prior is not None else "log_pi", "policy_std"), vals))
+        out["alpha"] = self.alpha
+        return out
+
+    # ------------------------------------------------------------------ resume
+    def state_dict(self) -> dict[str, Any]:
+        """Networks, optimisers, alpha, act() RNG, update count and configs (the prior is not
+        included: it is frozen and saved on its own)."""
+        return {
+            "format": "dgmrl_sumo.sac_kl/1",
+            "config": self.cfg.to_dict(),
+            "encoder": self.encoder_cfg.to_dict(),
+            "obs_spec": spec_to_plain(self.spec),
+            "act_dim": self.act_dim,
+            "has_prior": self.prior is not None,
+            "nets": self.nets.state_dict(),
+            "critic_opt": self.critic_opt.state_dict(),
+            "actor_opt": self.actor_opt.state_dict(),
+            "alpha_opt": self.alpha_opt.state_dict() if self.alpha_opt else None,
+            "log_alpha": self.log_alpha.detach().cpu(),
+            "generator": self.generator.get_state(),
+            "n_updates": self.n_updates,
+        }
+
+    def load_state_dict(self, sd: Mapping[str, Any]) -> None:
+        """Restore everything :meth:`state_dict` wrote (same configs)."""
+        if bool(sd.get("has_prior")) != (self.prior is not None):
+            raise UserInputError("checkpoint: trained " + ("with" if sd.get("has_prior")
+                                 else "without") + " an expert prior, this agent differs")
+        self.nets.load_state_dict(sd["nets"])
+        self.critic_opt.load_state_dict(sd["critic_opt"])
+        self.actor_opt.load_state_dict(sd["actor_opt"])
+        if self.alpha_opt is not None and sd.get("alpha_opt") is not None:
+            self.alpha_opt.load_state_dict(sd["alpha_opt"])
+        with torch.no_grad():
+            self.log_alpha.copy_(sd["log_alpha"].to(self.device))
+        self.generator.set_state(sd["generator"].cpu())
+        self.n_updates = int(sd["n_updates"])
+
+    @classmethod
+    def from_state_dict(cls, sd: Mapping[str, Any], prior: ExpertPrior | None = None,
+                        device: str | torch.device = "cpu") -> SACKL:
+        """Rebuild an agent from :meth:`state_dict` alone (configs and spaces are inside);
+        pass the prior it was trained with if it had one."""
+        if not isinstance(sd, Mapping) or sd.get("format") != "dgmrl_sumo.sac_kl/1":
+            raise UserInputError("checkpoint: not a SACKL state (format dgmrl_sumo.sac_kl/1)")
+        agent = cls(sd["obs_spec"], int(sd["act_dim"]), EncoderConfig.from_dict(sd["encoder"]),
+                    SACKLConfig.from_dict(sd["config"]), prior, device)
+        agent.load_state_dict(sd)
+        return agent
+
+    def train(self, mode: bool = True) -> SACKL:
+        """Train/eval mode of all networks (the encoders have no dropout/batch-norm today)."""
+        self.nets.train(mode)
+        return self
+
+    def eval(self) -> SACKL:
+        return self.train(False)

@@ -1,0 +1,119 @@
+"""Training configs: experiments/defaults.yaml, overlaid by experiments/<algo>.yaml and --set.
+
+The defaults file is the schema: a key that it does not have is an error naming the file and the
+key, and a value must have the type of its default (ints are accepted for floats; a null default
+accepts anything).
+"""
+from __future__ import annotations
+
+import copy
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from dgmrl_sumo.errors import UserInputError
+from dgmrl_sumo.paths import EXPERIMENTS_DIR, display
+
+DEFAULTS_FILE = EXPERIMENTS_DIR / "defaults.yaml"
+RESERVED_FILES = {"defaults", "scenarios"}
+
+
+def _load_yaml_mapping(path: Path) -> dict:
+    shown = display(path)
+    if not path.is_file():
+        raise UserInputError(f"{shown}: no such file")
+    try:
+        data = yaml.safe_load(path.read_text(encoding="utf-8"))
+    except UnicodeDecodeError:
+        raise UserInputError(f"{shown}: not a text file") from None
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        line = f"line {mark.line + 1}: " if mark is not None else ""
+        raise UserInputError(f"{shown}: {line}{getattr(exc, 'problem', None) or 'invalid YAML'}") from None
+    if data is None:
+        return {}
+    if not isinstance(data, dict):
+        raise UserInputError(f"{shown}: must be a mapping of config keys")
+    return data
+
+
+def _type_ok(default: Any, value: Any) -> bool:
+    if default is None or value is None:
+        return True
+    if isinstance(default, bool):
+        return isinstance(value, bool)
+    if isinstance(default, float):
+        return isinstance(value, (int, float)) and not isinstance(value, bool)
+    if isinstance(default, int):
+        return isinstance(value, int) and not isinstance(value, bool)
+    return isinstance(value, type(default))
+
+
+def merge(base: dict, overlay: dict, source: str, prefix: str = "") -> dict:
+    """`overlay` on top of `base`, refusing keys and types that `base` does not have."""
+    out = copy.deepcopy(base)
+    for key, value in overlay.items():
+        name = f"{prefix}{key}"
+        if key not in base:
+            raise UserInputError(f"{source}: unknown key {name!r} (known: {', '.join(sorted(base))})")
+        default = base[key]
+        if isinstance(default, dict):
+            if not isinstance(value, dict):
+                raise UserInputError(f"{source}: {name} must be a mapping")
+            out[key] = merge(default, value, source, f"{name}.")
+        elif not _type_ok(default, value):
+            raise UserInputError(f"{source}: {name} must be {type(default).__name__}, got {value!r}")
+        else:
+            out[key] = float(value) if isinstance(default, float) and value is not None else value
+    return out
+
+
+def parse_set(items: list[str]) -> dict:
+    """`--set a.b=value` items as a nested mapping (values parsed as YAML scalars)."""
+    result: dict = {}
+    for item in items:
+        if "=" not in item:
+            raise UserInputError(f"--set {item}: expected key=value")
+        key, raw = item.split("=", 1)
+        try:
+            value = yaml.safe_load(raw)
+        except yaml.YAMLError:
+            value = raw
+        node = result
+        parts = key.strip().split(".")
+        if not all(parts):
+            raise UserInputError(f"--set {item}: bad key {key!r}")
+        for part in parts[:-1]:
+            node = node.setdefault(part, {})
+        node[parts[-1]] = value
+    return result
+
+
+def available_algos() -> list[str]:
+    return sorted(p.stem for p in EXPERIMENTS_DIR.glob("*.yaml") if p.stem not in RESERVED_FILES)
+
+
+def method_file(algo: str) -> Path:
+    path = EXPERIMENTS_DIR / f"{algo}.yaml"
+    if algo in RESERVED_FILES or not path.is_file():
+        raise UserInputError(f"--algo: unknown value {algo!r} (choose from {', '.join(available_algos())})")
+    return path
+
+
+def load_config(algo: str, overrides: dict | None = None, config_file: str | Path | None = None) -> dict:
+    """The fully resolved config of a method: defaults < method file < config_file < overrides."""
+    config = _load_yaml_mapping(DEFAULTS_FILE)
+    path = method_file(algo)
+    config = merge(config, _load_yaml_mapping(path), display(path))
+    if config_file is not None:
+        extra = Path(config_file)
+        config = merge(config, _load_yaml_mapping(extra), display(extra))
+    if overrides:
+        config = merge(config, overrides, "--set")
+    config["method"] = algo
+    return config
+
+
+def dump_config(config: dict) -> str:
+    return yaml.safe_dump(config, sort_keys=False)

@@ -1,0 +1,29 @@
+"""Gymnasium environments: `dgmrl_sumo/<scenario>-v0` for every catalogue scenario."""
+from __future__ import annotations
+
+import gymnasium as gym
+
+SHIPPED_SCENARIOS = ("left_turn", "roundabout_easy", "roundabout_medium", "roundabout_hard")
+ENTRY_POINT = "dgmrl_sumo.envs.driving_env:DrivingEnv"
+
+
+def env_id(scenario: str) -> str:
+    return f"dgmrl_sumo/{scenario}-v0"
+
+
+def register_envs() -> list[str]:
+    """Register one env id per catalogue scenario (the shipped four if the catalogue is unreadable)."""
+    from dgmrl_sumo.errors import UserInputError
+    from dgmrl_sumo.scenarios.catalogue import scenario_names
+
+    try:
+        names = scenario_names()
+    except UserInputError:
+        names = list(SHIPPED_SCENARIOS)
+    ids = []
+    for name in names:
+        eid = env_id(name)
+        if eid not in gym.registry:
+            gym.register(id=eid, entry_point=ENTRY_POINT, kwargs={"scenario": name})
+        ids.append(eid)
+    return ids

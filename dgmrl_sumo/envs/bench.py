@@ -1,0 +1,91 @@
+"""`bench-env`: environment throughput against raw libsumo stepping of the same traffic."""
+from __future__ import annotations
+
+import os
+import time
+
+import numpy as np
+
+from dgmrl_sumo.errors import UserInputError
+
+
+def _env_steps_per_s(env, steps: int, rng: np.random.Generator, seed: int) -> tuple[float, int]:
+    env.reset(seed=seed)
+    episodes = 0
+    start = time.perf_counter()
+    for _ in range(steps):
+        _, _, terminated, truncated, _ = env.step(rng.uniform(-1, 1, 2).astype(np.float32))
+        if terminated or truncated:
+            episodes += 1
+            env.reset()
+    return steps / (time.perf_counter() - start), episodes
+
+
+def _raw_sumo_steps_per_s(env, steps: int, seed: int) -> float:
+    """Plain libsumo.simulationStep on the same net and traffic (ego included), no observation."""
+    from dgmrl_sumo.envs.driving_env import _session
+
+    env.reset(seed=seed)
+    session = _session()
+    start = time.perf_counter()
+    for _ in range(steps):
+        session.step()
+    return steps / (time.perf_counter() - start)
+
+
+def _vector_steps_per_s(scenario: str, workers: int, steps: int, seed: int) -> float:
+    from dgmrl_sumo.envs.vector import make_vector_env
+
+    venv = make_vector_env(scenario, workers)
+    try:
+        rng = np.random.default_rng(seed)
+        venv.reset(seed=seed)
+        for _ in range(20):
+            venv.step(rng.uniform(-1, 1, (workers, 2)))
+        n = max(1, steps // workers)
+        start = time.perf_counter()
+        for _ in range(n):
+            venv.step(rng.uniform(-1, 1, (workers, 2)))
+        return n * workers / (time.perf_counter() - start)
+    finally:
+        venv.close()
+
+
+def bench_env(scenario: str, steps: int = 3000, workers: int = 1, seed: int = 0) -> dict:
+    """Steps per second of the full env (random actions, one process), of raw SUMO, and of workers."""
+    from dgmrl_sumo.envs.driving_env import DrivingEnv
+
+    if steps < 1:
+        raise UserInputError(f"--steps: must be >= 1, got {steps}")
+    if workers < 1:
+        raise UserInputError(f"--workers: must be >= 1, got {workers}")
+    load_before = _load_1min()
+    env = DrivingEnv(scenario)
+    rng = np.random.default_rng(seed)
+    _env_steps_per_s(env, min(steps, 200), rng, seed)  # warm-up: caches, first SUMO start
+    env_sps, episodes = _env_steps_per_s(env, steps, rng, seed)
+    sumo_sps = _raw_sumo_steps_per_s(env, steps, seed)
+    result = {
+        "scenario": scenario,
+        "steps": steps,
+        "episodes": episodes,
+        "steps_per_s": round(env_sps, 1),
+        "sumo_steps_per_s": round(sumo_sps, 1),
+        "env_over_sumo": round(env_sps / sumo_sps, 3),
+        "sim_s_per_wall_s": round(env_sps * 0.1, 1),
+    }
+    if workers > 1:
+        vec_sps = _vector_steps_per_s(scenario, workers, steps, seed)
+        result.update({"workers": workers, "vector_steps_per_s": round(vec_sps, 1),
+                       "vector_speedup": round(vec_sps / env_sps, 2)})
+    # Wall-clock rates depend on what else runs: the 1-minute load average before and after
+    # (compare with os.cpu_count(); a busy machine lowers every figure above).
+    result.update({"load_1min": [load_before, _load_1min()], "cpus": os.cpu_count()})
+    return result
+
+
+def _load_1min() -> float | None:
+    try:
+        return round(os.getloadavg()[0], 2)
+    except OSError:
+        return None

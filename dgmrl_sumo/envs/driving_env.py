@@ -1,0 +1,278 @@
+"""The Gymnasium driving environment: libsumo traffic, BEV frames and 7-step vehicle graphs."""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from dgmrl_sumo.errors import UserInputError
+from dgmrl_sumo.observe import BevRenderer, GraphBuilder, RoadLayer, RollingStack, render_topdown
+from dgmrl_sumo.paths import EGO_ROUTES, resolve
+from dgmrl_sumo.scenarios.catalogue import Scenario, check_scenario_files, get_scenario
+from dgmrl_sumo.sim.session import EGO_ID, STEP_LENGTH_S, SumoSession
+
+BEV_FRAMES = 3
+GRAPH_STEPS = 7
+BEV_SIZE_PX = 80
+BEV_M_PER_PX = 0.4
+MAX_SPEED = 10.0
+LANE_CHANGE_THRESHOLD = 1.0 / 3.0
+MAX_INSERTION_WAIT_STEPS = 600
+EGO_DRIVERS = ("agent", "sumo")
+
+_SESSION: SumoSession | None = None
+
+
+def _session() -> SumoSession:
+    """The process-wide libsumo session shared by every env of this process."""
+    global _SESSION
+    if _SESSION is None:
+        _SESSION = SumoSession()
+    return _SESSION
+
+
+def action_to_controls(action: np.ndarray) -> tuple[float, int]:
+    """Map a normalised action in [-1, 1]^2 to (target speed m/s, relative lane change).
+
+    Values outside [-1, 1] are clipped; NaN or infinite values raise ValueError.
+    """
+    a = np.asarray(action, dtype=np.float64).reshape(2)
+    a0, a1 = float(a[0]), float(a[1])
+    if not (math.isfinite(a0) and math.isfinite(a1)):
+        raise ValueError(f"action: must be finite, got {a.tolist()}")
+    speed = (min(max(a0, -1.0), 1.0) + 1.0) * 0.5 * MAX_SPEED
+    lane = 1 if a1 > LANE_CHANGE_THRESHOLD else (-1 if a1 < -LANE_CHANGE_THRESHOLD else 0)
+    return speed, lane
+
+
+def controls_to_action(speed: float, lane_change: int) -> np.ndarray:
+    """The normalised action that asks for `speed` and `lane_change` (inverse of action_to_controls)."""
+    return np.array([np.clip(speed / MAX_SPEED * 2.0 - 1.0, -1.0, 1.0), float(np.sign(lane_change))], dtype=np.float32)
+
+
+class DrivingEnv(gym.Env):
+    """An ego vehicle crossing a junction in SUMO traffic (DGMRL paper, IV-C).
+
+    Observation: Dict(bev, node_features, adjacency, node_mask), see DESIGN.md.
+    Action: Box(-1, 1, (2,)): target speed (a0 + 1) * 5 m/s; a1 < -1/3 lane right, > 1/3 lane left.
+    Reward: +1 on reaching the goal (terminated, info["is_success"]), -1 on a collision
+    (terminated), 0 otherwise; truncated at the step cap.
+
+    Keyword arguments override the scenario: `net`, `routes` (a background .rou.xml), `density`,
+    `split` ("train" or "test" traffic seeds), `n_nodes`, `radius`, `tau`, `max_steps`,
+    `ego_driver` ("agent", or "sumo" for SUMO's own driver: the action is ignored and
+    info["expert_action"] says what SUMO did, in the action space).
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
+
+    def __init__(
+        self,
+        scenario: str | Scenario = "left_turn",
+        *,
+        net: str | None = None,
+        routes: str | None = None,
+        density: str | None = None,
+        split: str = "train",
+        n_nodes: int = 10,
+        radius: float = 40.0,
+        tau: float = 10.0,
+        max_steps: int | None = None,
+        ego_driver: str = "agent",
+        render_mode: str | None = None,
+        catalogue: str | None = None,
+    ) -> None:
+        super().__init__()
+        sc = scenario if isinstance(scenario, Scenario) else get_scenario(scenario, catalogue)
+        if net is not None:
+            sc = sc.replace(net=resolve(net, Path.cwd()))
+        if density is not None:
+            sc.routes_for(density)
+        if routes is not None:
+            sc = sc.replace(traffic={**sc.traffic, "custom": resolve(routes, Path.cwd())}, density="custom")
+        elif density is not None:
+            sc = sc.replace(density=density)
+        sc.seed_range(split)
+        if max_steps is not None:
+            if int(max_steps) < 1:
+                raise UserInputError(f"max_steps: must be >= 1, got {max_steps!r}")
+            sc = sc.replace(max_steps=int(max_steps))
+        if ego_driver not in EGO_DRIVERS:
+            raise UserInputError(f"ego_driver: unknown value {ego_driver!r} (choose from {', '.join(EGO_DRIVERS)})")
+        if render_mode not in (None, "rgb_array"):
+            raise UserInputError(f"render_mode: unknown value {render_mode!r} (choose from rgb_array)")
+        if int(n_nodes) < 1 or radius <= 0 or tau <= 0:
+            raise UserInputError("n_nodes, radius and tau: must be positive")
+        check_scenario_files(sc, sc.density)
+        self.scenario = sc
+        self.split = split
+        self.ego_driver = ego_driver
+        self.render_mode = render_mode
+        self.road = RoadLayer.from_net(sc.net, m_per_px=BEV_M_PER_PX)
+        self.bev_renderer = BevRenderer(self.road, size_px=BEV_SIZE_PX, m_per_px=BEV_M_PER_PX)
+        self.graph_builder = GraphBuilder(n_nodes=int(n_nodes), radius=float(radius), tau=float(tau))
+        self.n_nodes = int(n_nodes)
+        n_feat = self.graph_builder.n_features
+        self.observation_space = spaces.Dict({
+            "bev": spaces.Box(0, 255, (3 * BEV_FRAMES, BEV_SIZE_PX, BEV_SIZE_PX), np.uint8),
+            "node_features": spaces.Box(0.0, 1.0, (GRAPH_STEPS, self.n_nodes, n_feat), np.float32),
+            "adjacency": spaces.Box(0.0, 1.0, (GRAPH_STEPS, self.n_nodes, self.n_nodes), np.float32),
+            "node_mask": spaces.Box(0.0, 1.0, (GRAPH_STEPS, self.n_nodes), np.float32),
+        })
+        self.action_space = spaces.Box(-1.0, 1.0, (2,), np.float32)
+        # observation history, oldest first; the newest frame/snapshot is drawn into it in place
+        self._bev = RollingStack(BEV_FRAMES, (3, BEV_SIZE_PX, BEV_SIZE_PX), np.uint8)
+        self._features = RollingStack(GRAPH_STEPS, (self.n_nodes, n_feat), np.float32)
+        self._adjacency = RollingStack(GRAPH_STEPS, (self.n_nodes, self.n_nodes), np.float32)
+        self._mask = RollingStack(GRAPH_STEPS, (self.n_nodes,), np.float32)
+        self._token = object()  # marks the simulation this env has loaded
+        self._steps = 0
+        self._episode_seed: int | None = None
+        self._states = None
+        self._route_shape = None
+        self._done = True
+
+    # --- gymnasium API -------------------------------------------------------------------
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        sc = self.scenario
+        lo, hi = sc.seed_range(self.split)
+        traffic_seed = int(self.np_random.integers(lo, hi))
+        warmup_s = float(self.np_random.uniform(*sc.ego.warmup_s))
+        sim = _session()
+        sim.load(str(sc.net), [str(EGO_ROUTES), str(sc.routes_for())], traffic_seed)
+        sim.loaded_by = self._token
+        sim.step(int(round(warmup_s / STEP_LENGTH_S)))
+        sim.add_ego(list(sc.ego.route), sc.ego.depart_lane, sc.ego.depart_pos, sc.ego.depart_speed)
+        for _ in range(MAX_INSERTION_WAIT_STEPS + 1):
+            sim.step()
+            ids = sim.vehicle_ids()
+            if EGO_ID in ids:
+                break
+        else:
+            raise RuntimeError(f"{sc.name}: the ego could not enter the network (traffic seed {traffic_seed})")
+        if self.ego_driver == "agent":
+            sim.take_ego_control()
+        self._steps = 0
+        self._done = False
+        self._episode_seed = traffic_seed
+        self._lane_index = sim.ego_road()[2]
+        self._states = sim.vehicle_states(ids)
+        obs = self._observe(reset=True)
+        info = {"traffic_seed": traffic_seed, "warmup_s": warmup_s, "is_success": False}
+        return obs, info
+
+    def step(self, action):
+        if self._done:
+            raise RuntimeError("step() called on a finished episode: call reset() first")
+        sim = _session()
+        if sim.loaded_by is not self._token:
+            raise RuntimeError("another DrivingEnv of this process has reset the shared libsumo simulation "
+                               "(libsumo runs one per process): use SumoVectorEnv for several envs")
+        if self.ego_driver == "agent":
+            speed, lane_change = action_to_controls(action)
+            sim.apply_ego_action(speed, lane_change)
+        sim.step()
+        self._steps += 1
+        sc = self.scenario
+        collisions = sim.last_collisions()
+        collided = any(EGO_ID in c[:2] for c in collisions)
+        ids = sim.vehicle_ids()
+        info: dict[str, Any] = {"is_success": False, "collision": collided, "traffic_seed": self._episode_seed}
+        terminated = truncated = False
+        reward = 0.0
+        if collided or EGO_ID not in ids:
+            # The ego is removed on a collision; it also leaves at its route's end (past the goal).
+            terminated = True
+            if collided:
+                reward = -1.0
+                info["collisions"] = collisions
+            else:
+                reward = 1.0
+                info["is_success"] = True
+        else:
+            edge, pos, lane_index = sim.ego_road()
+            on_junction = edge[:1] == ":"
+            if self.ego_driver == "sumo":
+                info["expert_action"] = controls_to_action(
+                    sim.ego_speed(), 0 if on_junction else lane_index - self._lane_index)
+            if not on_junction:
+                self._lane_index = lane_index
+            self._states = sim.vehicle_states(ids)
+            if edge == sc.goal_edge and pos >= sc.goal_pos:
+                terminated = True
+                reward = 1.0
+                info["is_success"] = True
+        if not terminated and self._steps >= sc.max_steps:
+            truncated = True
+        if terminated or truncated:
+            self._done = True
+            info["timeout"] = truncated
+            info["episode_steps"] = self._steps
+        # After the ego has gone (collision, end of route) the last scene is observed once more.
+        obs = self._observe(reset=False)
+        return obs, reward, terminated, truncated, info
+
+    def render(self):
+        """A whole-network top-down picture (H, W, 3) uint8 of the current step (rgb_array mode)."""
+        if self.render_mode != "rgb_array" or self._states is None:
+            return None
+        pose = self._states.pose()
+        return render_topdown(self.road, pose[0], pose[1:], route_shape=self._ego_route_shape())
+
+    def close(self):
+        # The libsumo session is process-wide and reused by the next env of this process.
+        pass
+
+    # --- internals -----------------------------------------------------------------------
+    def _observe(self, reset: bool) -> dict[str, np.ndarray]:
+        """Draw the newest BEV frame and graph snapshot into the history stacks; a copy of them."""
+        pose = self._states.pose()
+        kin = self._states.kinematics()
+        stacks = (self._bev, self._features, self._adjacency, self._mask)
+        slots = [st.newest() if reset else st.advance() for st in stacks]
+        self.bev_renderer.frame(pose[0], pose[1:], out=slots[0])
+        self.graph_builder.snapshot(kin[0], kin[1:], out=slots[1:])
+        if reset:  # missing history: repeat the episode's first frame (nothing is carried over)
+            for st in stacks:
+                st.pad_from_newest()
+        return {
+            "bev": self._bev.copy().reshape(3 * BEV_FRAMES, BEV_SIZE_PX, BEV_SIZE_PX),
+            "node_features": self._features.copy(),
+            "adjacency": self._adjacency.copy(),
+            "node_mask": self._mask.copy(),
+        }
+
+    def _ego_route_shape(self):
+        if self._route_shape is None:
+            session = _session()
+            pts = []
+            for k, edge in enumerate(self.scenario.ego.route):
+                lane = self.scenario.ego.depart_lane if k == 0 else 0
+                try:
+                    pts.extend(session.traci.lane.getShape(f"{edge}_{lane}"))
+                except Exception:  # noqa: BLE001 - drawing the route is cosmetic
+                    pass
+            self._route_shape = np.asarray(pts, dtype=np.float64) if pts else None
+        return self._route_shape
+
+    @property
+    def ego_speed_limit(self) -> float:
+        return MAX_SPEED
+
+    @property
+    def states(self):
+        """VehicleStates of the last observed step (ego at row 0; centres, headings, speeds), or None."""
+        return self._states
+
+
+def make_env(scenario: str, **kwargs: Any) -> DrivingEnv:
+    """Create the environment of a catalogue scenario (kwargs as in DrivingEnv)."""
+    return DrivingEnv(scenario, **kwargs)
+
+
+__all__ = ["DrivingEnv", "make_env", "action_to_controls", "controls_to_action"]

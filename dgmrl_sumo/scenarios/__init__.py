@@ -1,0 +1,1 @@
+"""Scenarios: catalogue loading, validation of user files, netconvert wrapper."""

@@ -1,0 +1,360 @@
+"""The off-policy trainer (DGMRL, EPRL, SAC): vector env workers step while the learner updates.
+
+Run folder (DESIGN.md): config.yaml (resolved), training_log.csv, TensorBoard events,
+checkpoints/last.pt and checkpoints/best.pt (best by the mean return of the last `log.window`
+episodes, as the paper), prior.pt (the frozen expert prior the run used).
+
+Resume restores networks, optimisers, alpha, the replay buffer, counters and every RNG, and puts
+each env back into its episode in progress by replaying that episode's seed and actions (the env
+is deterministic), so a resumed run continues exactly as if it had never stopped.
+"""
+from __future__ import annotations
+
+import csv
+import io
+import os
+import random
+import shutil
+import time
+from collections import deque
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from dgmrl_sumo.config import dump_config, load_config, parse_set
+from dgmrl_sumo.errors import UserInputError
+from dgmrl_sumo.paths import PROJECT_ROOT, display
+
+LOG_COLUMNS = ["step", "episode", "return", "success", "success_rate_20", "length", "wall_s", "collision"]
+EGO_SPEED_FEATURE = 2  # node feature index of speed / 15 m/s
+SPEED_NORM = 15.0
+
+
+def resolve_device(name: str) -> str:
+    if name == "auto":
+        return "cuda" if torch.cuda.is_available() else "cpu"
+    if name not in ("cpu", "cuda") and not name.startswith("cuda:"):
+        raise UserInputError(f"--device: unknown value {name!r} (choose from auto, cpu, cuda)")
+    if name.startswith("cuda") and not torch.cuda.is_available():
+        raise UserInputError("--device cuda: no CUDA GPU is available (torch.cuda.is_available() is False)")
+    return name
+
+
+def seed_everything(seed: int) -> None:
+    random.seed(seed)
+    np.random.seed(seed % 2**32)
+    torch.manual_seed(seed)
+
+
+def atomic_write_text(path: Path, text: str) -> None:
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text(text, encoding="utf-8")
+    os.replace(tmp, path)
+
+
+def default_run_dir(config: dict) -> Path:
+    return PROJECT_ROOT / "runs" / config["scenario"] / config["method"] / f"seed{config['seed']}"
+
+
+class TrainingLog:
+    """training_log.csv, rewritten atomically on every row (small: one row per episode)."""
+
+    def __init__(self, path: Path, rows: list[dict] | None = None) -> None:
+        self.path = path
+        self.rows = list(rows or [])
+
+    def add(self, row: dict) -> None:
+        self.rows.append(row)
+        buf = io.StringIO()
+        writer = csv.DictWriter(buf, fieldnames=LOG_COLUMNS)
+        writer.writeheader()
+        writer.writerows(self.rows)
+        atomic_write_text(self.path, buf.getvalue())
+
+
+def build_agent(config: dict, obs_space, prior, device: str):
+    """The SACKL agent of a config (DGMRL, EPRL, SAC-LSTM and the ablations differ only here)."""
+    from dgmrl_sumo.agents.sac_kl import SACKL, SACKLConfig
+    from dgmrl_sumo.models import EncoderConfig
+
+    s = config["sac"]
+    auto_alpha = (s["kl_budget"] is not None) if s["use_prior"] else bool(s["auto_entropy"])
+    cfg = SACKLConfig(
+        lr=s["lr"], gamma=s["gamma"], tau=s["tau"], batch_size=s["batch_size"], buffer_size=s["buffer_size"],
+        warmup_steps=s["warmup_steps"], updates_per_step=s["updates_per_step"],
+        alpha=s["alpha"] if s["use_prior"] or not auto_alpha else max(s["alpha"], 0.1),
+        auto_alpha=auto_alpha, kl_target=s["kl_budget"] if s["kl_budget"] is not None else 1.0,
+        hidden=tuple(s["hidden"]), min_std=s["min_std"], actor_encoder=s["actor_encoder"],
+        grad_clip=s["grad_clip"], seed=config["seed"],
+    )
+    return SACKL(obs_space, 2, EncoderConfig.from_dict(config["encoder"]), cfg,
+                 prior=prior if s["use_prior"] else None, device=device)
+
+
+class Trainer:
+    """One training run of the sac_kl family."""
+
+    def __init__(self, config: dict, run_dir: Path, resume: bool = False, progress: bool = True) -> None:
+        self.config = config
+        self.run_dir = Path(run_dir)
+        self.ckpt_dir = self.run_dir / "checkpoints"
+        self.progress = progress
+        self.resume = resume
+        self.device = resolve_device(config["device"])
+
+    # --- set-up -------------------------------------------------------------------------------
+    def _setup(self) -> None:
+        from dgmrl_sumo.agents.buffer import ReplayBuffer
+        from dgmrl_sumo.envs.vector import SumoVectorEnv
+
+        c = self.config
+        torch.set_num_threads(int(c["torch_threads"]))
+        seed_everything(c["seed"])
+        self.run_dir.mkdir(parents=True, exist_ok=True)
+        self.ckpt_dir.mkdir(exist_ok=True)
+        env_kwargs = {"scenario": c["scenario"], "split": "train", "n_nodes": c["env"]["n_nodes"],
+                      "radius": c["env"]["radius"], "tau": c["env"]["tau"]}
+        if c["env"]["density"]:
+            env_kwargs["density"] = c["env"]["density"]
+        self.venv = SumoVectorEnv(env_kwargs, c["n_envs"])
+        prior = None
+        if c["sac"]["use_prior"]:
+            from dgmrl_sumo.agents.prior import ExpertPrior
+            from dgmrl_sumo.pipeline import ensure_prior
+
+            run_prior = self.run_dir / "prior.pt"
+            if run_prior.is_file():
+                prior = ExpertPrior.load(run_prior, device=self.device)
+            else:
+                prior, path, _ = ensure_prior(c, device=self.device, progress=self.progress)
+                shutil.copyfile(path, run_prior)
+        self.agent = build_agent(c, self.venv.single_observation_space, prior, self.device)
+        self.buffer = ReplayBuffer(c["sac"]["buffer_size"], self.venv.single_observation_space, 2,
+                                   n_envs=c["n_envs"], extras=self.agent.buffer_extras())
+        self.rng = np.random.default_rng(c["seed"])
+        self.step = 0
+        self.episodes = 0
+        self.best_score = -float("inf")
+        self.recent = deque(maxlen=c["log"]["window"])  # (return, success) of the last episodes
+        self.wall_offset = 0.0
+        n = c["n_envs"]
+        self.ep_return = np.zeros(n)
+        self.ep_length = np.zeros(n, dtype=np.int64)
+        self.ep_seed = [0] * n
+        self.ep_actions: list[list[np.ndarray]] = [[] for _ in range(n)]
+        self.log = TrainingLog(self.run_dir / "training_log.csv")
+        if self.resume:
+            self._load_checkpoint()
+        else:
+            atomic_write_text(self.run_dir / "config.yaml", dump_config(c))
+            obs, info = self.venv.reset(seed=c["seed"])
+            self.ep_seed = [ri["episode_seed"] for ri in info["reset_info"]]
+            self.obs = obs
+        from torch.utils.tensorboard import SummaryWriter
+
+        self.writer = SummaryWriter(log_dir=str(self.run_dir / "tb"), purge_step=self.step if self.resume else None)
+
+    # --- checkpoints --------------------------------------------------------------------------
+    def _state(self) -> dict[str, Any]:
+        return {
+            "format": "dgmrl_sumo.trainer/1",
+            "config": self.config,
+            "agent": self.agent.state_dict(),
+            "buffer": self.buffer.state_dict(),
+            "step": self.step,
+            "episodes": self.episodes,
+            "best_score": self.best_score,
+            "recent": list(self.recent),
+            "wall_s": self.wall_offset + time.perf_counter() - self.t0,
+            "rng": self.rng.bit_generator.state,
+            "torch_rng": torch.get_rng_state(),
+            "python_rng": random.getstate(),
+            "numpy_global_rng": np.random.get_state(),
+            "ep_return": self.ep_return.copy(),
+            "ep_length": self.ep_length.copy(),
+            "ep_seed": list(self.ep_seed),
+            "ep_actions": [np.array(a, dtype=np.float32).reshape(-1, 2) for a in self.ep_actions],
+            "log_rows": self.log.rows,
+        }
+
+    def save_checkpoint(self, name: str = "last.pt", include_buffer: bool = True) -> Path:
+        from dgmrl_sumo.agents.common import atomic_torch_save
+
+        state = self._state()
+        if not include_buffer:
+            state.pop("buffer")
+        path = self.ckpt_dir / name
+        atomic_torch_save(state, path)
+        return path
+
+    def _load_checkpoint(self) -> None:
+        from dgmrl_sumo.agents.common import load_checkpoint
+
+        path = self.ckpt_dir / "last.pt"
+        if not path.is_file():
+            raise UserInputError(f"{display(path)}: no checkpoint to resume from")
+        ck = load_checkpoint(path)
+        if ck.get("format") != "dgmrl_sumo.trainer/1" or "buffer" not in ck:
+            raise UserInputError(f"{display(path)}: not a resumable training checkpoint")
+        self.agent.load_state_dict(ck["agent"])
+        self.buffer.load_state_dict(ck["buffer"])
+        self.step, self.episodes, self.best_score = ck["step"], ck["episodes"], ck["best_score"]
+        self.recent.extend(tuple(r) for r in ck["recent"])
+        self.wall_offset = ck["wall_s"]
+        self.rng.bit_generator.state = ck["rng"]
+        torch.set_rng_state(ck["torch_rng"])
+        random.setstate(ck["python_rng"])
+        np.random.set_state(ck["numpy_global_rng"])
+        self.ep_return, self.ep_length = ck["ep_return"], ck["ep_length"]
+        self.ep_seed = list(ck["ep_seed"])
+        self.ep_actions = [list(a) for a in ck["ep_actions"]]
+        self.log = TrainingLog(self.run_dir / "training_log.csv", ck["log_rows"])
+        self.obs, _ = self.venv.replay(self.ep_seed, self.ep_actions)
+
+    # --- the loop -----------------------------------------------------------------------------
+    def _actions(self) -> np.ndarray:
+        if self.step < self.config["sac"]["warmup_steps"]:
+            return self.rng.uniform(-1.0, 1.0, (self.config["n_envs"], 2)).astype(np.float32)
+        return self.agent.act(self.obs, deterministic=False)
+
+    def _learn(self, n_env_steps: int) -> dict[str, float]:
+        c = self.config["sac"]
+        if self.step < c["warmup_steps"] or len(self.buffer) < c["batch_size"]:
+            return {}
+        losses: dict[str, float] = {}
+        for _ in range(int(c["updates_per_step"]) * n_env_steps):
+            losses = self.agent.update(self.buffer.sample(c["batch_size"], self.rng))
+        return losses
+
+    def _end_episode(self, i: int, info: dict, bar) -> None:
+        self.episodes += 1
+        success = bool(info.get("is_success", False))
+        self.recent.append((float(self.ep_return[i]), success))
+        rate = float(np.mean([s for _, s in self.recent]))
+        row = {
+            "step": self.step, "episode": self.episodes, "return": round(float(self.ep_return[i]), 4),
+            "success": int(success), "success_rate_20": round(rate, 4), "length": int(self.ep_length[i]),
+            "wall_s": round(self.wall_offset + time.perf_counter() - self.t0, 2),
+            "collision": int(bool(info.get("collision", False))),
+        }
+        self.log.add(row)
+        self.writer.add_scalar("episode/return", row["return"], self.step)
+        self.writer.add_scalar("episode/success_rate_20", rate, self.step)
+        self.writer.add_scalar("episode/length", row["length"], self.step)
+        if bar is not None:
+            bar.set_postfix(ep=self.episodes, success20=f"{rate:.2f}")
+        score = float(np.mean([r for r, _ in self.recent]))
+        if len(self.recent) >= min(5, self.recent.maxlen) and score > self.best_score:
+            self.best_score = score
+            self.save_checkpoint("best.pt", include_buffer=False)
+        self.ep_return[i] = 0.0
+        self.ep_length[i] = 0
+        self.ep_actions[i] = []
+
+    def run(self, total_steps: int | None = None) -> dict[str, Any]:
+        from tqdm import tqdm
+
+        self.t0 = time.perf_counter()
+        self._setup()
+        c = self.config
+        total = int(total_steps if total_steps is not None else c["total_steps"])
+        n = c["n_envs"]
+        bonus = float(c["env"]["speed_bonus"])
+        extras_of = self.agent.prior_stats
+        bar = tqdm(total=total, initial=min(self.step, total), desc=f"{c['method']} {c['scenario']}",
+                   unit="step", disable=not self.progress, dynamic_ncols=True)
+        next_ckpt = (self.step // c["log"]["checkpoint_every"] + 1) * c["log"]["checkpoint_every"]
+        losses: dict[str, float] = {}
+        try:
+            while self.step < total:
+                actions = self._actions()
+                self.venv.step_async(actions)
+                new_losses = self._learn(n)  # the workers step SUMO meanwhile
+                losses = new_losses or losses
+                next_obs, rewards, terms, truncs, infos = self.venv.step_wait()
+                if bonus:
+                    speed = next_obs["node_features"][:, -1, 0, EGO_SPEED_FEATURE] * SPEED_NORM
+                    rewards = rewards + bonus * speed / 10.0
+                done = terms | truncs
+                real_next = {k: v.copy() for k, v in next_obs.items()}
+                for i in np.flatnonzero(done):
+                    for k in real_next:
+                        real_next[k][i] = infos["final_obs"][i][k]
+                self.buffer.add(self.obs, actions, rewards, real_next, terms, truncs,
+                                obs_extras=extras_of(self.obs), next_extras=extras_of(real_next))
+                self.step += n
+                self.ep_return += rewards
+                self.ep_length += 1
+                for i in range(n):
+                    self.ep_actions[i].append(actions[i])
+                for i in np.flatnonzero(done):
+                    self._end_episode(i, infos["infos"][i], bar)
+                    self.ep_seed[i] = infos["infos"][i]["reset_info"]["episode_seed"]
+                self.obs = next_obs
+                bar.update(n)
+                if losses and self.step % 1000 < n:
+                    for k, v in losses.items():
+                        self.writer.add_scalar(f"train/{k}", v, self.step)
+                if self.step >= next_ckpt:
+                    self.save_checkpoint()
+                    next_ckpt += c["log"]["checkpoint_every"]
+            self.save_checkpoint()
+        finally:
+            bar.close()
+            self.writer.close()
+            self.venv.close()
+        rate = float(np.mean([s for _, s in self.recent])) if self.recent else float("nan")
+        return {"run_dir": str(self.run_dir), "steps": self.step, "episodes": self.episodes,
+                "success_rate_20": rate, "wall_s": self.wall_offset + time.perf_counter() - self.t0}
+
+
+def config_from_args(args) -> tuple[dict, Path]:
+    """The resolved config and run folder of `train` arguments (a resumed run keeps its config)."""
+    overrides = parse_set(args.set or [])
+    for key in ("scenario", "seed", "device"):
+        value = getattr(args, key, None)
+        if value is not None:
+            overrides[key] = value
+    if args.steps is not None:
+        overrides["total_steps"] = args.steps
+    if args.resume:
+        if not args.out:
+            config = load_config(args.algo, overrides)
+            run_dir = default_run_dir(config)
+        else:
+            run_dir = Path(args.out)
+        saved = run_dir / "config.yaml"
+        if not saved.is_file():
+            raise UserInputError(f"{display(saved)}: no run to resume (train it first, without RESUME)")
+        import yaml
+
+        config = yaml.safe_load(saved.read_text())
+        if args.steps is not None:
+            config["total_steps"] = args.steps
+        return config, run_dir
+    config = load_config(args.algo, overrides, getattr(args, "config", None))
+    from dgmrl_sumo.scenarios.catalogue import get_scenario
+
+    get_scenario(config["scenario"])
+    if config["n_envs"] < 1 or config["total_steps"] < 1:
+        raise UserInputError("n_envs and total_steps: must be >= 1")
+    run_dir = Path(args.out) if args.out else default_run_dir(config)
+    if (run_dir / "checkpoints" / "last.pt").exists():
+        raise UserInputError(f"{display(run_dir)}: already holds a run (pass --resume / RESUME=1, or another --out)")
+    return config, run_dir
+
+
+def main_train(args) -> int:
+    config, run_dir = config_from_args(args)
+    if config["family"] == "ppo":
+        from dgmrl_sumo.agents.ppo_trainer import PPOTrainer
+
+        trainer = PPOTrainer(config, run_dir, resume=args.resume, progress=not args.quiet)
+    else:
+        trainer = Trainer(config, run_dir, resume=args.resume, progress=not args.quiet)
+    result = trainer.run()
+    print(f"run saved in {display(run_dir)}: {result['steps']} steps, {result['episodes']} episodes, "
+          f"success rate (last {config['log']['window']}) {result['success_rate_20']:.2f}")
+    return 0

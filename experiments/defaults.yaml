@@ -1,0 +1,68 @@
+# Shared defaults of every method; experiments/<method>.yaml overrides them, `--set key=value` too.
+# This file is also the schema: keys not listed here are rejected.
+method: ""                # filled in with the method file's name
+family: sac_kl            # training loop: sac_kl (DGMRL, EPRL, SAC) | ppo (PPO, GAIL)
+scenario: left_turn
+seed: 0
+device: auto              # auto takes CUDA when present
+torch_threads: 2
+total_steps: 200000       # the paper's 200k environment steps
+n_envs: 1                 # environment worker processes stepping while the learner updates
+env:
+  density: null           # null: the scenario's own
+  n_nodes: 10
+  radius: 40.0
+  tau: 10.0
+  speed_bonus: 0.0        # reward shaping used by the EPRL code's baselines only (per step, x speed/10)
+encoder:
+  modalities: both        # both | image | graph | kinematic
+  graph_encoder: stc_dgnn # stc_dgnn | gcn | gcn_gru
+  fusion: attention       # attention | concat
+  cnn_channels: [16, 64, 128, 256]   # EPRL's CNN: k3 s3, then k3 s2 x3, global average pool
+  image_dim: 128
+  graph_hidden: 64
+  graph_layers: 2
+  attention_heads: 4
+  lstm_hidden: 64
+sac:
+  lr: 5.0e-5              # the paper's learning rate
+  gamma: 0.99
+  tau: 0.005
+  batch_size: 32
+  buffer_size: 200000
+  warmup_steps: 5000      # random actions before learning (EPRL)
+  updates_per_step: 1      # gradient updates per environment step
+  hidden: [256, 256]
+  actor_encoder: detached  # detached: the actor reads the critic's encoder features; separate: its own
+  alpha: 0.002            # KL weight (EPRL's "value penalty" with fixed alpha)
+  kl_budget: null         # a number: tune alpha so that KL(pi || prior) stays near it
+  use_prior: true         # false: plain SAC with entropy regularisation
+  auto_entropy: true      # plain SAC only: tune alpha to a target entropy
+  min_std: 0.01
+  grad_clip: null
+prior:
+  members: 5              # K ensemble members (paper eqs. 11-12)
+  epochs: 100
+  batch_size: 32
+  lr: 3.0e-4
+  label_noise: 0.1
+  demo_episodes: 40
+  hidden: [256, 256]
+  min_std: 0.1            # EPRL: softplus std + 0.1 per member
+ppo:
+  lr: 3.0e-4
+  rollout_steps: 1024
+  epochs: 4
+  minibatch_size: 64
+  gamma: 0.99
+  gae_lambda: 0.95
+  clip: 0.2
+  entropy_coef: 0.01
+  value_coef: 0.5
+  max_grad_norm: 0.5
+gail:
+  disc_lr: 3.0e-4
+  disc_epochs: 2
+log:
+  window: 20              # success rate over the last N episodes, as the paper's curves
+  checkpoint_every: 5000  # env steps between last.pt writes

@@ -1,0 +1,4 @@
+# Ablation (Table III): DGMRL with concatenation instead of cross-attention fusion.
+family: sac_kl
+encoder:
+  fusion: concat

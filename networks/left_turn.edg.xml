@@ -1,0 +1,10 @@
+<?xml version="1.0" encoding="UTF-8"?>
+<!-- Main road: priority 3, two lanes each way. Secondary road: priority 1, one lane each way. -->
+<edges>
+    <edge id="west_in" from="W" to="C" priority="3" numLanes="2" speed="13.89"/>
+    <edge id="west_out" from="C" to="W" priority="3" numLanes="2" speed="13.89"/>
+    <edge id="east_in" from="E" to="C" priority="3" numLanes="2" speed="13.89"/>
+    <edge id="east_out" from="C" to="E" priority="3" numLanes="2" speed="13.89"/>
+    <edge id="north_in" from="N" to="C" priority="1" numLanes="1" speed="13.89"/>
+    <edge id="north_out" from="C" to="N" priority="1" numLanes="1" speed="13.89"/>
+</edges>

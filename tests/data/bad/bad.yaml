@@ -1,0 +1,4 @@
+scenarios:
+  left_turn:
+    net: [networks/left_turn.net.xml
+    max_steps: 400

@@ -1,0 +1,6 @@
+<?xml version="1.0" encoding="UTF-8"?>
+<!-- a flow without period/vehsPerHour/probability/number -->
+<routes>
+    <vType id="car" accel="2.6" decel="4.5" sigma="0.5" length="5" minGap="2.5" maxSpeed="13.9"/>
+    <flow id="f" type="car" begin="0" end="100" from="WC" to="CE"/>
+</routes>

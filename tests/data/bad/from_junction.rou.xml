@@ -1,0 +1,6 @@
+<?xml version="1.0" encoding="UTF-8"?>
+<!-- fromJunction needs SUMO options we do not pass -->
+<routes>
+    <vType id="car" accel="2.6" decel="4.5" sigma="0.5" length="5" minGap="2.5" maxSpeed="13.9"/>
+    <trip id="t" depart="0" fromJunction="W" toJunction="E"/>
+</routes>

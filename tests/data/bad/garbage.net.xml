@@ -1,0 +1,2 @@
+this is not a network
+just some text a user saved by mistake

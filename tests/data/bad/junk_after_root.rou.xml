@@ -1,0 +1,4 @@
+<routes>
+</routes>
+<routes>
+</routes>

@@ -1,0 +1,4 @@
+<routes>
+    <vType id="car">
+    <route id="r" edges="WC CE"/>
+</routes>

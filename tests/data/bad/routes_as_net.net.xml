@@ -1,0 +1,4 @@
+<?xml version="1.0"?>
+<routes>
+    <vType id="car"/>
+</routes>

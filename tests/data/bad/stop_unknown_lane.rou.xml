@@ -1,0 +1,9 @@
+<?xml version="1.0" encoding="UTF-8"?>
+<!-- a stop on a lane that does not exist -->
+<routes>
+    <vType id="car" accel="2.6" decel="4.5" sigma="0.5" length="5" minGap="2.5" maxSpeed="13.9"/>
+    <route id="r" edges="WC CE"/>
+    <vehicle id="v" depart="0" route="r">
+        <stop lane="CE_5" duration="5"/>
+    </vehicle>
+</routes>

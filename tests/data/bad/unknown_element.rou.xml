@@ -1,0 +1,7 @@
+<?xml version="1.0" encoding="UTF-8"?>
+<!-- vehicle misspelt -->
+<routes>
+    <vType id="car" accel="2.6" decel="4.5" sigma="0.5" length="5" minGap="2.5" maxSpeed="13.9"/>
+    <route id="r" edges="WC CE"/>
+    <vehicel id="v" depart="0" route="r"/>
+</routes>

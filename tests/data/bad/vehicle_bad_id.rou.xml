@@ -1,0 +1,7 @@
+<?xml version="1.0" encoding="UTF-8"?>
+<!-- a vehicle id with a character SUMO refuses -->
+<routes>
+    <vType id="car" accel="2.6" decel="4.5" sigma="0.5" length="5" minGap="2.5" maxSpeed="13.9"/>
+    <route id="r" edges="WC CE"/>
+    <vehicle id="car;1" depart="0" route="r"/>
+</routes>

@@ -1,0 +1,8 @@
+<?xml version="1.0" encoding="UTF-8"?>
+<!-- the type is defined after the vehicle (SUMO reads in order) -->
+<routes>
+    <vType id="car" accel="2.6" decel="4.5" sigma="0.5" length="5" minGap="2.5" maxSpeed="13.9"/>
+    <route id="r" edges="WC CE"/>
+    <vehicle id="v" type="late" depart="0" route="r"/>
+    <vType id="late"/>
+</routes>

@@ -4,7 +4,8 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from typing import Callable
+from collections.abc import Callable
+from pathlib import Path
 
 from dgmrl_sumo.errors import UserInputError
 
@@ -80,6 +81,9 @@ def _cmd_prior(args) -> int:
     overrides["scenario"] = args.scenario
     overrides["seed"] = args.seed
     config = load_config(args.algo, overrides)
+    import torch
+
+    torch.set_num_threads(int(config["torch_threads"]))
     _, path, metrics = ensure_prior(config, device="cpu", progress=not args.quiet)
     result = {"prior": display(path), "train_nll": metrics.get("train_nll"), "heldout_nll": metrics.get("val_nll")}
     if args.episodes > 0:
@@ -98,11 +102,33 @@ def _cmd_train(args) -> int:
 
 
 def _lazy(module: str, func: str) -> Callable:
+    """A command whose code is imported only when it runs (keeps start-up fast)."""
+
     def run(args) -> int:
         mod = __import__(module, fromlist=[func])
         return getattr(mod, func)(args)
 
     return run
+
+
+def _cmd_plot(args) -> int:
+    from dgmrl_sumo.paths import display
+    from dgmrl_sumo.plot import plot_curves
+
+    roots = [Path(r) for r in args.runs] if args.runs else None
+    for path in plot_curves(roots, Path(args.out) if args.out else None):
+        print(f"wrote {display(path)}")
+    return 0
+
+
+def _cmd_calibrate(args) -> int:
+    from dgmrl_sumo.calibrate import calibrate, format_rows
+
+    rows = calibrate(args.scenarios, args.drivers, episodes=args.episodes, workers=args.workers,
+                     progress=not args.quiet)
+    print(format_rows(rows))
+    print(json.dumps(rows))
+    return 0
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -153,6 +179,53 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--set", action="append", metavar="KEY=VALUE", help="config override, e.g. sac.batch_size=64")
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=_cmd_train)
+
+    p = sub.add_parser("evaluate", help="evaluate a run's best checkpoint on held-out test traffic")
+    p.add_argument("--run", required=True, help="a training run folder")
+    p.add_argument("--episodes", type=int, default=200)
+    p.add_argument("--workers", type=int, default=2)
+    p.add_argument("--seed", type=int, default=0, help="first episode seed (episode i uses seed + i)")
+    p.add_argument("--scenario", default=None, help="default: the run's scenario")
+    p.add_argument("--fresh", action="store_true", help="do not reuse an eval.csv of the same checkpoint")
+    p.add_argument("--quiet", action="store_true")
+    p.set_defaults(func=_lazy("dgmrl_sumo.evaluate", "main_evaluate"))
+
+    p = sub.add_parser("bench", help="success table of every trained run + reference drivers")
+    p.add_argument("--episodes", type=int, default=200)
+    p.add_argument("--workers", type=int, default=2)
+    p.add_argument("--runs", action="append", help="folders to search (default runs/ and checkpoints/)")
+    p.add_argument("--out", default=None, help="default results/")
+    p.add_argument("--no-reference", action="store_true", help="skip the expert/constant_speed rows")
+    p.add_argument("--quiet", action="store_true")
+    p.set_defaults(func=_lazy("dgmrl_sumo.bench", "main_bench"))
+
+    p = sub.add_parser("plot", help="training curves (success rate over the last 20 episodes)")
+    p.add_argument("--runs", action="append", help="folders to search (default runs/ and checkpoints/)")
+    p.add_argument("--out", default=None, help="default results/")
+    p.set_defaults(func=_cmd_plot)
+
+    p = sub.add_parser("calibrate", help="success/collision/timeout of the reference drivers")
+    p.add_argument("--scenarios", nargs="+", default=["left_turn", "roundabout_easy", "roundabout_medium",
+                                                        "roundabout_hard"])
+    p.add_argument("--drivers", nargs="+", default=["expert", "constant_speed", "random"])
+    p.add_argument("--episodes", type=int, default=100)
+    p.add_argument("--workers", type=int, default=2)
+    p.add_argument("--quiet", action="store_true")
+    p.set_defaults(func=_cmd_calibrate)
+
+    p = sub.add_parser("bench-train", help="training throughput (JSON)")
+    p.add_argument("--scenario", default="left_turn")
+    p.add_argument("--algo", default="dgmrl")
+    p.add_argument("--steps", type=int, default=300)
+    p.add_argument("--device", default="cpu", help="cpu | cuda | auto")
+    p.add_argument("--n-envs", type=int, default=None)
+    p.add_argument("--set", action="append", metavar="KEY=VALUE")
+    p.set_defaults(func=_lazy("dgmrl_sumo.perf", "main_bench_train"))
+
+    p = sub.add_parser("perf", help="bench-env and bench-train, one JSON object")
+    p.add_argument("--env-steps", type=int, default=3000)
+    p.add_argument("--train-steps", type=int, default=300)
+    p.set_defaults(func=_lazy("dgmrl_sumo.perf", "main_perf"))
 
     p = sub.add_parser("bench-env", help="environment throughput (JSON)")
     p.add_argument("--scenario", default="roundabout_medium")

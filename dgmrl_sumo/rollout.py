@@ -2,8 +2,9 @@
 from __future__ import annotations
 
 import multiprocessing as mp
+from collections.abc import Iterator
 from dataclasses import asdict, dataclass
-from typing import Any, Iterator
+from typing import Any
 
 import numpy as np
 

@@ -1,4 +1,4 @@
-"""The off-policy trainer (DGMRL, EPRL, SAC): vector env workers step while the learner updates.
+"""Training runs: the shared run machinery (BaseTrainer) and the off-policy trainer (DGMRL, EPRL, SAC).
 
 Run folder (DESIGN.md): config.yaml (resolved), training_log.csv, TensorBoard events,
 checkpoints/last.pt and checkpoints/best.pt (best by the mean return of the last `log.window`
@@ -7,6 +7,11 @@ episodes, as the paper), prior.pt (the frozen expert prior the run used).
 Resume restores networks, optimisers, alpha, the replay buffer, counters and every RNG, and puts
 each env back into its episode in progress by replaying that episode's seed and actions (the env
 is deterministic), so a resumed run continues exactly as if it had never stopped.
+
+BaseTrainer holds what every family shares (run folder, seeding, the vector env, training_log.csv,
+TensorBoard, episode bookkeeping, checkpoints of counters + RNGs + env replay state, best.pt);
+Trainer (sac_kl) and dgmrl_sumo.agents.ppo_trainer.PPOTrainer (ppo, gail) add their agent and
+their training loop.
 """
 from __future__ import annotations
 
@@ -93,8 +98,16 @@ def build_agent(config: dict, obs_space, prior, device: str):
                  prior=prior if s["use_prior"] else None, device=device)
 
 
-class Trainer:
-    """One training run of the sac_kl family."""
+class BaseTrainer:
+    """What every training loop shares; subclasses fill in the hooks below and `_loop`.
+
+    Hooks: `_build()` creates the agent (and its stores) after the env exists; `_train_state(full)`
+    and `_load_train_state(ck)` add the family's entries to a checkpoint (`full`: last.pt, which
+    must be resumable; best.pt holds the agent only); `_loop(total, bar)` trains until
+    `self.step >= total`, calling `_record_step` after every vector step.
+    """
+
+    RESUME_KEY = "agent"  # an entry that only resumable (last.pt) checkpoints hold
 
     def __init__(self, config: dict, run_dir: Path, resume: bool = False, progress: bool = True) -> None:
         self.config = config
@@ -104,35 +117,46 @@ class Trainer:
         self.resume = resume
         self.device = resolve_device(config["device"])
 
+    # --- hooks ----------------------------------------------------------------------------------
+    def _build(self) -> None:
+        raise NotImplementedError
+
+    def _train_state(self, full: bool) -> dict[str, Any]:
+        raise NotImplementedError
+
+    def _load_train_state(self, ck: dict) -> None:
+        raise NotImplementedError
+
+    def _loop(self, total: int, bar) -> None:
+        raise NotImplementedError
+
     # --- set-up -------------------------------------------------------------------------------
-    def _setup(self) -> None:
-        from dgmrl_sumo.agents.buffer import ReplayBuffer
+    def _make_env(self):
         from dgmrl_sumo.envs.vector import SumoVectorEnv
 
+        c = self.config
+        env_kwargs = {"scenario": c["scenario"], "split": "train", "n_nodes": c["env"]["n_nodes"],
+                      "radius": c["env"]["radius"], "tau": c["env"]["tau"]}
+        if c["env"]["density"]:
+            env_kwargs["density"] = c["env"]["density"]
+        return SumoVectorEnv(env_kwargs, c["n_envs"])
+
+    def _setup(self) -> None:
         c = self.config
         torch.set_num_threads(int(c["torch_threads"]))
         seed_everything(c["seed"])
         self.run_dir.mkdir(parents=True, exist_ok=True)
         self.ckpt_dir.mkdir(exist_ok=True)
-        env_kwargs = {"scenario": c["scenario"], "split": "train", "n_nodes": c["env"]["n_nodes"],
-                      "radius": c["env"]["radius"], "tau": c["env"]["tau"]}
-        if c["env"]["density"]:
-            env_kwargs["density"] = c["env"]["density"]
-        self.venv = SumoVectorEnv(env_kwargs, c["n_envs"])
-        prior = None
-        if c["sac"]["use_prior"]:
-            from dgmrl_sumo.agents.prior import ExpertPrior
-            from dgmrl_sumo.pipeline import ensure_prior
+        self.venv = self._make_env()
+        try:
+            self._setup_run()
+        except BaseException:
+            self.venv.close()  # a bad setting or checkpoint: leave no env workers behind
+            raise
 
-            run_prior = self.run_dir / "prior.pt"
-            if run_prior.is_file():
-                prior = ExpertPrior.load(run_prior, device=self.device)
-            else:
-                prior, path, _ = ensure_prior(c, device=self.device, progress=self.progress)
-                shutil.copyfile(path, run_prior)
-        self.agent = build_agent(c, self.venv.single_observation_space, prior, self.device)
-        self.buffer = ReplayBuffer(c["sac"]["buffer_size"], self.venv.single_observation_space, 2,
-                                   n_envs=c["n_envs"], extras=self.agent.buffer_extras())
+    def _setup_run(self) -> None:
+        c = self.config
+        self._build()
         self.rng = np.random.default_rng(c["seed"])
         self.step = 0
         self.episodes = 0
@@ -152,17 +176,18 @@ class Trainer:
             obs, info = self.venv.reset(seed=c["seed"])
             self.ep_seed = [ri["episode_seed"] for ri in info["reset_info"]]
             self.obs = obs
+        every = c["log"]["checkpoint_every"]
+        self.next_ckpt = (self.step // every + 1) * every
         from torch.utils.tensorboard import SummaryWriter
 
         self.writer = SummaryWriter(log_dir=str(self.run_dir / "tb"), purge_step=self.step if self.resume else None)
 
     # --- checkpoints --------------------------------------------------------------------------
-    def _state(self) -> dict[str, Any]:
-        return {
+    def _state(self, full: bool = True) -> dict[str, Any]:
+        state = {
             "format": "dgmrl_sumo.trainer/1",
             "config": self.config,
-            "agent": self.agent.state_dict(),
-            "buffer": self.buffer.state_dict(),
+            **self._train_state(full),
             "step": self.step,
             "episodes": self.episodes,
             "best_score": self.best_score,
@@ -175,19 +200,26 @@ class Trainer:
             "ep_return": self.ep_return.copy(),
             "ep_length": self.ep_length.copy(),
             "ep_seed": list(self.ep_seed),
-            "ep_actions": [np.array(a, dtype=np.float32).reshape(-1, 2) for a in self.ep_actions],
+            # tensors, not numpy: an empty numpy array pickles a `bytes` global that weights_only
+            # loading refuses (a run that stops right after an episode ended has one)
+            "ep_actions": [torch.from_numpy(np.array(a, dtype=np.float32).reshape(-1, 2)) for a in self.ep_actions],
             "log_rows": self.log.rows,
         }
+        return state
 
     def save_checkpoint(self, name: str = "last.pt", include_buffer: bool = True) -> Path:
+        """checkpoints/<name>, atomically; include_buffer=False leaves out what only resuming needs."""
         from dgmrl_sumo.agents.common import atomic_torch_save
 
-        state = self._state()
-        if not include_buffer:
-            state.pop("buffer")
         path = self.ckpt_dir / name
-        atomic_torch_save(state, path)
+        atomic_torch_save(self._state(full=include_buffer), path)
         return path
+
+    def _maybe_checkpoint(self) -> None:
+        """last.pt every log.checkpoint_every env steps."""
+        if self.step >= self.next_ckpt:
+            self.save_checkpoint()
+            self.next_ckpt += self.config["log"]["checkpoint_every"]
 
     def _load_checkpoint(self) -> None:
         from dgmrl_sumo.agents.common import load_checkpoint
@@ -196,10 +228,12 @@ class Trainer:
         if not path.is_file():
             raise UserInputError(f"{display(path)}: no checkpoint to resume from")
         ck = load_checkpoint(path)
-        if ck.get("format") != "dgmrl_sumo.trainer/1" or "buffer" not in ck:
+        if ck.get("format") != "dgmrl_sumo.trainer/1" or self.RESUME_KEY not in ck:
             raise UserInputError(f"{display(path)}: not a resumable training checkpoint")
-        self.agent.load_state_dict(ck["agent"])
-        self.buffer.load_state_dict(ck["buffer"])
+        if ck["config"].get("family") != self.config.get("family"):
+            raise UserInputError(f"{display(path)}: a checkpoint of family {ck['config'].get('family')!r}, "
+                                 f"this run is {self.config.get('family')!r}")
+        self._load_train_state(ck)
         self.step, self.episodes, self.best_score = ck["step"], ck["episodes"], ck["best_score"]
         self.recent.extend(tuple(r) for r in ck["recent"])
         self.wall_offset = ck["wall_s"]
@@ -209,24 +243,43 @@ class Trainer:
         np.random.set_state(ck["numpy_global_rng"])
         self.ep_return, self.ep_length = ck["ep_return"], ck["ep_length"]
         self.ep_seed = list(ck["ep_seed"])
-        self.ep_actions = [list(a) for a in ck["ep_actions"]]
+        self.ep_actions = [list(np.asarray(a, dtype=np.float32)) for a in ck["ep_actions"]]
         self.log = TrainingLog(self.run_dir / "training_log.csv", ck["log_rows"])
         self.obs, _ = self.venv.replay(self.ep_seed, self.ep_actions)
 
-    # --- the loop -----------------------------------------------------------------------------
-    def _actions(self) -> np.ndarray:
-        if self.step < self.config["sac"]["warmup_steps"]:
-            return self.rng.uniform(-1.0, 1.0, (self.config["n_envs"], 2)).astype(np.float32)
-        return self.agent.act(self.obs, deterministic=False)
+    # --- per-step bookkeeping -------------------------------------------------------------------
+    def shaped_rewards(self, next_obs: dict, rewards: np.ndarray) -> np.ndarray:
+        """The env's rewards plus env.speed_bonus x ego speed / 10 m/s (the EPRL baselines' shaping)."""
+        bonus = float(self.config["env"]["speed_bonus"])
+        if not bonus:
+            return rewards
+        speed = next_obs["node_features"][:, -1, 0, EGO_SPEED_FEATURE] * SPEED_NORM
+        return rewards + bonus * speed / 10.0
 
-    def _learn(self, n_env_steps: int) -> dict[str, float]:
-        c = self.config["sac"]
-        if self.step < c["warmup_steps"] or len(self.buffer) < c["batch_size"]:
-            return {}
-        losses: dict[str, float] = {}
-        for _ in range(int(c["updates_per_step"]) * n_env_steps):
-            losses = self.agent.update(self.buffer.sample(c["batch_size"], self.rng))
-        return losses
+    @staticmethod
+    def final_observations(next_obs: dict, done: np.ndarray, infos: dict) -> dict:
+        """next_obs with the rows of finished episodes replaced by their last observation."""
+        real_next = {k: v.copy() for k, v in next_obs.items()}
+        for i in np.flatnonzero(done):
+            for k in real_next:
+                real_next[k][i] = infos["final_obs"][i][k]
+        return real_next
+
+    def _record_step(self, actions: np.ndarray, rewards: np.ndarray, done: np.ndarray, infos: dict,
+                     next_obs: dict, bar) -> None:
+        """Counters, episode returns/lengths/actions, finished episodes, then obs <- next_obs."""
+        n = self.config["n_envs"]
+        self.step += n
+        self.ep_return += rewards
+        self.ep_length += 1
+        for i in range(n):
+            self.ep_actions[i].append(actions[i])
+        for i in np.flatnonzero(done):
+            self._end_episode(i, infos["infos"][i], bar)
+            self.ep_seed[i] = infos["infos"][i]["reset_info"]["episode_seed"]
+        self.obs = next_obs
+        if bar is not None:
+            bar.update(n)
 
     def _end_episode(self, i: int, info: dict, bar) -> None:
         self.episodes += 1
@@ -253,53 +306,19 @@ class Trainer:
         self.ep_length[i] = 0
         self.ep_actions[i] = []
 
+    # --- the run ------------------------------------------------------------------------------
     def run(self, total_steps: int | None = None) -> dict[str, Any]:
+        """Train to total_steps (default config total_steps), save last.pt, close; a summary dict."""
         from tqdm import tqdm
 
         self.t0 = time.perf_counter()
         self._setup()
         c = self.config
         total = int(total_steps if total_steps is not None else c["total_steps"])
-        n = c["n_envs"]
-        bonus = float(c["env"]["speed_bonus"])
-        extras_of = self.agent.prior_stats
         bar = tqdm(total=total, initial=min(self.step, total), desc=f"{c['method']} {c['scenario']}",
                    unit="step", disable=not self.progress, dynamic_ncols=True)
-        next_ckpt = (self.step // c["log"]["checkpoint_every"] + 1) * c["log"]["checkpoint_every"]
-        losses: dict[str, float] = {}
         try:
-            while self.step < total:
-                actions = self._actions()
-                self.venv.step_async(actions)
-                new_losses = self._learn(n)  # the workers step SUMO meanwhile
-                losses = new_losses or losses
-                next_obs, rewards, terms, truncs, infos = self.venv.step_wait()
-                if bonus:
-                    speed = next_obs["node_features"][:, -1, 0, EGO_SPEED_FEATURE] * SPEED_NORM
-                    rewards = rewards + bonus * speed / 10.0
-                done = terms | truncs
-                real_next = {k: v.copy() for k, v in next_obs.items()}
-                for i in np.flatnonzero(done):
-                    for k in real_next:
-                        real_next[k][i] = infos["final_obs"][i][k]
-                self.buffer.add(self.obs, actions, rewards, real_next, terms, truncs,
-                                obs_extras=extras_of(self.obs), next_extras=extras_of(real_next))
-                self.step += n
-                self.ep_return += rewards
-                self.ep_length += 1
-                for i in range(n):
-                    self.ep_actions[i].append(actions[i])
-                for i in np.flatnonzero(done):
-                    self._end_episode(i, infos["infos"][i], bar)
-                    self.ep_seed[i] = infos["infos"][i]["reset_info"]["episode_seed"]
-                self.obs = next_obs
-                bar.update(n)
-                if losses and self.step % 1000 < n:
-                    for k, v in losses.items():
-                        self.writer.add_scalar(f"train/{k}", v, self.step)
-                if self.step >= next_ckpt:
-                    self.save_checkpoint()
-                    next_ckpt += c["log"]["checkpoint_every"]
+            self._loop(total, bar)
             self.save_checkpoint()
         finally:
             bar.close()
@@ -308,6 +327,76 @@ class Trainer:
         rate = float(np.mean([s for _, s in self.recent])) if self.recent else float("nan")
         return {"run_dir": str(self.run_dir), "steps": self.step, "episodes": self.episodes,
                 "success_rate_20": rate, "wall_s": self.wall_offset + time.perf_counter() - self.t0}
+
+
+class Trainer(BaseTrainer):
+    """One training run of the sac_kl family."""
+
+    RESUME_KEY = "buffer"
+
+    def _build(self) -> None:
+        from dgmrl_sumo.agents.buffer import ReplayBuffer
+
+        c = self.config
+        prior = None
+        if c["sac"]["use_prior"]:
+            from dgmrl_sumo.agents.prior import ExpertPrior
+            from dgmrl_sumo.pipeline import ensure_prior
+
+            run_prior = self.run_dir / "prior.pt"
+            if run_prior.is_file():
+                prior = ExpertPrior.load(run_prior, device=self.device)
+            else:
+                prior, path, _ = ensure_prior(c, device=self.device, progress=self.progress)
+                shutil.copyfile(path, run_prior)
+        self.agent = build_agent(c, self.venv.single_observation_space, prior, self.device)
+        self.buffer = ReplayBuffer(c["sac"]["buffer_size"], self.venv.single_observation_space, 2,
+                                   n_envs=c["n_envs"], extras=self.agent.buffer_extras())
+
+    def _train_state(self, full: bool) -> dict[str, Any]:
+        state = {"agent": self.agent.state_dict()}
+        if full:
+            state["buffer"] = self.buffer.state_dict(as_tensors=True)  # zero copy; never an empty numpy array
+        return state
+
+    def _load_train_state(self, ck: dict) -> None:
+        self.agent.load_state_dict(ck["agent"])
+        self.buffer.load_state_dict(ck["buffer"])
+
+    def _actions(self) -> np.ndarray:
+        if self.step < self.config["sac"]["warmup_steps"]:
+            return self.rng.uniform(-1.0, 1.0, (self.config["n_envs"], 2)).astype(np.float32)
+        return self.agent.act(self.obs, deterministic=False)
+
+    def _learn(self, n_env_steps: int) -> dict[str, float]:
+        c = self.config["sac"]
+        if self.step < c["warmup_steps"] or len(self.buffer) < c["batch_size"]:
+            return {}
+        losses: dict[str, float] = {}
+        for _ in range(int(c["updates_per_step"]) * n_env_steps):
+            losses = self.agent.update(self.buffer.sample(c["batch_size"], self.rng))
+        return losses
+
+    def _loop(self, total: int, bar) -> None:
+        n = self.config["n_envs"]
+        extras_of = self.agent.prior_stats
+        losses: dict[str, float] = {}
+        while self.step < total:
+            actions = self._actions()
+            self.venv.step_async(actions)
+            losses = self._learn(n) or losses  # the workers step SUMO meanwhile
+            next_obs, rewards, terms, truncs, infos = self.venv.step_wait()
+            rewards = self.shaped_rewards(next_obs, rewards)
+            done = terms | truncs
+            real_next = self.final_observations(next_obs, done, infos)
+            self.buffer.add(self.obs, actions, rewards, real_next, terms, truncs,
+                            obs_extras=lambda: extras_of(self.obs),  # only for episode starts
+                            next_extras=extras_of(real_next))
+            self._record_step(actions, rewards, done, infos, next_obs, bar)
+            if losses and self.step % 1000 < n:
+                for k, v in losses.items():
+                    self.writer.add_scalar(f"train/{k}", v, self.step)
+            self._maybe_checkpoint()
 
 
 def config_from_args(args) -> tuple[dict, Path]:

@@ -5,7 +5,7 @@ family: sac_kl            # training loop: sac_kl (DGMRL, EPRL, SAC) | ppo (PPO,
 scenario: left_turn
 seed: 0
 device: auto              # auto takes CUDA when present
-torch_threads: 2
+torch_threads: 1          # torch threads of the learner; 1 is fastest on a busy 2-core machine
 total_steps: 200000       # the paper's 200k environment steps
 n_envs: 1                 # environment worker processes stepping while the learner updates
 env:
@@ -49,20 +49,28 @@ prior:
   demo_episodes: 40
   hidden: [256, 256]
   min_std: 0.1            # EPRL: softplus std + 0.1 per member
-ppo:
+ppo:                      # family ppo (PPO, GAIL); EPRL-code / CleanRL-style defaults
   lr: 3.0e-4
-  rollout_steps: 1024
-  epochs: 4
+  rollout_steps: 1024     # env steps per env between updates (a rollout = rollout_steps x n_envs)
+  epochs: 4               # passes over each rollout
   minibatch_size: 64
   gamma: 0.99
   gae_lambda: 0.95
-  clip: 0.2
-  entropy_coef: 0.01
+  clip: 0.2               # clipped surrogate: ratio in [1 - clip, 1 + clip]
+  entropy_coef: 0.01      # entropy bonus
   value_coef: 0.5
   max_grad_norm: 0.5
-gail:
+  hidden: [256, 256]      # actor-mean and critic MLPs on the shared encoder's feature (tanh)
+  init_log_std: -0.5      # state-independent log-std of the Gaussian policy, initial value
+gail:                     # GAIL: PPO on a discriminator's reward (family ppo, enabled: true)
+  enabled: false
   disc_lr: 3.0e-4
-  disc_epochs: 2
+  disc_epochs: 2          # passes of the discriminator over each rollout
+  minibatch_size: 64      # policy pairs per minibatch (plus as many expert pairs)
+  hidden: [256, 256]
+  demo_episodes: 40       # expert episodes (the same data/<scenario>/demos_expert.npz as the prior)
+  reward: neg_log_one_minus_d  # -log(1 - D) >= 0 (default) | log_d: log D <= 0
+  env_reward_coef: 0.0    # weight of the env's +1/-1 reward added to the GAIL reward (0: pure GAIL)
 log:
   window: 20              # success rate over the last N episodes, as the paper's curves
   checkpoint_every: 5000  # env steps between last.pt writes

@@ -14,16 +14,16 @@
                sigma="0.4" minGap="2.5" tau="1.2" speedFactor="normc(0.9,0.1,0.7,1.1)" impatience="0.1"/>
     </vTypeDistribution>
     <!-- high density: probability = chance of a departure per second on each origin-destination pair -->
-    <flow id="west_in__south_out" type="background" from="west_in" to="south_out" begin="0" end="3600" probability="0.050" departLane="best" departSpeed="max"/>
-    <flow id="west_in__east_out" type="background" from="west_in" to="east_out" begin="0" end="3600" probability="0.050" departLane="best" departSpeed="max"/>
-    <flow id="west_in__north_out" type="background" from="west_in" to="north_out" begin="0" end="3600" probability="0.050" departLane="best" departSpeed="max"/>
-    <flow id="south_in__west_out" type="background" from="south_in" to="west_out" begin="0" end="3600" probability="0.050" departLane="best" departSpeed="max"/>
-    <flow id="south_in__east_out" type="background" from="south_in" to="east_out" begin="0" end="3600" probability="0.050" departLane="best" departSpeed="max"/>
-    <flow id="south_in__north_out" type="background" from="south_in" to="north_out" begin="0" end="3600" probability="0.050" departLane="best" departSpeed="max"/>
-    <flow id="east_in__west_out" type="background" from="east_in" to="west_out" begin="0" end="3600" probability="0.050" departLane="best" departSpeed="max"/>
-    <flow id="east_in__south_out" type="background" from="east_in" to="south_out" begin="0" end="3600" probability="0.050" departLane="best" departSpeed="max"/>
-    <flow id="east_in__north_out" type="background" from="east_in" to="north_out" begin="0" end="3600" probability="0.050" departLane="best" departSpeed="max"/>
-    <flow id="north_in__west_out" type="background" from="north_in" to="west_out" begin="0" end="3600" probability="0.050" departLane="best" departSpeed="max"/>
-    <flow id="north_in__south_out" type="background" from="north_in" to="south_out" begin="0" end="3600" probability="0.050" departLane="best" departSpeed="max"/>
-    <flow id="north_in__east_out" type="background" from="north_in" to="east_out" begin="0" end="3600" probability="0.050" departLane="best" departSpeed="max"/>
+    <flow id="west_in__south_out" type="background" from="west_in" to="south_out" begin="0" end="3600" probability="0.043" departLane="best" departSpeed="max"/>
+    <flow id="west_in__east_out" type="background" from="west_in" to="east_out" begin="0" end="3600" probability="0.043" departLane="best" departSpeed="max"/>
+    <flow id="west_in__north_out" type="background" from="west_in" to="north_out" begin="0" end="3600" probability="0.043" departLane="best" departSpeed="max"/>
+    <flow id="south_in__west_out" type="background" from="south_in" to="west_out" begin="0" end="3600" probability="0.043" departLane="best" departSpeed="max"/>
+    <flow id="south_in__east_out" type="background" from="south_in" to="east_out" begin="0" end="3600" probability="0.043" departLane="best" departSpeed="max"/>
+    <flow id="south_in__north_out" type="background" from="south_in" to="north_out" begin="0" end="3600" probability="0.043" departLane="best" departSpeed="max"/>
+    <flow id="east_in__west_out" type="background" from="east_in" to="west_out" begin="0" end="3600" probability="0.043" departLane="best" departSpeed="max"/>
+    <flow id="east_in__south_out" type="background" from="east_in" to="south_out" begin="0" end="3600" probability="0.043" departLane="best" departSpeed="max"/>
+    <flow id="east_in__north_out" type="background" from="east_in" to="north_out" begin="0" end="3600" probability="0.043" departLane="best" departSpeed="max"/>
+    <flow id="north_in__west_out" type="background" from="north_in" to="west_out" begin="0" end="3600" probability="0.043" departLane="best" departSpeed="max"/>
+    <flow id="north_in__south_out" type="background" from="north_in" to="south_out" begin="0" end="3600" probability="0.043" departLane="best" departSpeed="max"/>
+    <flow id="north_in__east_out" type="background" from="north_in" to="east_out" begin="0" end="3600" probability="0.043" departLane="best" departSpeed="max"/>
 </routes>

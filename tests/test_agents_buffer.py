@@ -175,7 +175,7 @@ def test_consistency_check_catches_wrong_next_obs():
         buf.add(obs, np.zeros((1, 2)), rew, nxt, term, trunc)  # obs is not the last next_obs
 
 
-def test_state_dict_round_trip_exact():
+def test_state_dict_round_trip_exact(tmp_path):
     n_envs, cap, extras = 3, 120, {"prior_mean": (2,)}
     rng = np.random.default_rng(5)
     env = FakeVecEnv(n_envs, rng)
@@ -209,6 +209,16 @@ def test_state_dict_round_trip_exact():
     feed(resumed, steps[70:])
     for k, v in full.state_dict().items():
         np.testing.assert_array_equal(resumed.state_dict()[k], v, err_msg=k)
+    # through a file, as the trainer does: numpy arrays and the zero-copy tensor form
+    from dgmrl_sumo.agents.common import atomic_torch_save, load_checkpoint
+
+    for as_tensors in (False, True):
+        path = tmp_path / f"buf{int(as_tensors)}.pt"
+        atomic_torch_save({"buffer": first.state_dict(as_tensors=as_tensors)}, path)
+        again = ReplayBuffer(cap, SPACE, 2, n_envs=n_envs, extras=extras)
+        again.load_state_dict(load_checkpoint(path)["buffer"])
+        for k, v in first.state_dict().items():
+            np.testing.assert_array_equal(again.state_dict()[k], v, err_msg=k)
     with pytest.raises(ValueError, match="capacity"):
         ReplayBuffer(cap + 1, SPACE, 2, n_envs=n_envs, extras=extras).load_state_dict(sd)
 
@@ -218,12 +228,20 @@ def test_batch_types_and_extras_alignment():
     env = FakeVecEnv(2, np.random.default_rng(3))
     obs = env.reset()
     # tag = the node_features of the newest snapshot's first value, so it is checkable
+    calls = []
+
+    def lazy(o):
+        def f():
+            calls.append(1)
+            return {"tag": o["node_features"][:, -1, 0, :1]}
+        return f
+
     for _ in range(20):
         nxt, rew, term, trunc, valid = env.step()
         buf.add(obs, np.zeros((2, 2)), rew, nxt, term, trunc, valid=valid,
-                obs_extras={"tag": obs["node_features"][:, -1, 0, :1]},
-                next_extras={"tag": nxt["node_features"][:, -1, 0, :1]})
+                obs_extras=lazy(obs), next_extras={"tag": nxt["node_features"][:, -1, 0, :1]})
         obs = nxt
+    assert 1 <= len(calls) < 20  # only evaluated on steps where an episode starts
     b = buf.sample(32, np.random.default_rng(0))
     assert b.obs["bev"].dtype == torch.uint8 and b.obs["bev"].shape == (32, 9, HW, HW)
     assert b.next_obs["adjacency"].shape == (32, 7, N, N)

@@ -15,7 +15,8 @@ SPACE = {
     "adjacency": ((7, N, N), np.float32),
     "node_mask": ((7, N), np.float32),
 }
-ENC = EncoderConfig(modalities="graph", graph_encoder="gcn", graph_hidden=16)
+# no LayerNorm: it bounds the embedding, so members extrapolate alike on this 1-node graph
+ENC = EncoderConfig(modalities="graph", graph_encoder="gcn", graph_hidden=16, feature_norm=False)
 
 
 @pytest.fixture(autouse=True, scope="module")

@@ -165,6 +165,11 @@ def test_state_dict_round_trip_resumes_exactly():
     assert rebuilt.cfg == agent.cfg and rebuilt.encoder_cfg == agent.encoder_cfg
     np.testing.assert_array_equal(rebuilt.act(obs, deterministic=True),
                                   agent.act(obs, deterministic=True))
+    actor_only = SACKL.from_state_dict(sd)  # no prior: for evaluation
+    np.testing.assert_array_equal(actor_only.act(obs, deterministic=True),
+                                  agent.act(obs, deterministic=True))
+    with pytest.raises(RuntimeError, match="acting only"):
+        actor_only.update(batch)
     # one more update from the same torch RNG state: identical (optimiser state restored)
     torch.manual_seed(11)
     a = agent.update(batch)
@@ -243,3 +248,17 @@ def test_target_is_polyak_average_and_benchmark_runs():
     r = benchmark_updates(tiny_enc(modalities="image"), SPACE, batch_size=4, n_updates=2,
                           prior_k=2, repeats=1, cfg=SACKLConfig(hidden=(8,)))
     assert r["updates_per_s"] > 0 and r["prior_cached"]
+
+
+def test_squashed_log_prob_matches_torch():
+    agent = SACKL(SPACE, 2, tiny_enc(modalities="kinematic"), SACKLConfig(hidden=(8,)))
+    assert agent.squash
+    g = torch.Generator().manual_seed(0)
+    mean, std = torch.randn(6, 2, generator=g), torch.rand(6, 2, generator=g) + 0.2
+    eps = torch.randn(6, 2, generator=g)
+    a, logp = agent._sample(mean, std, eps)
+    dist = torch.distributions.TransformedDistribution(
+        torch.distributions.Normal(mean, std), [torch.distributions.TanhTransform()])
+    torch.testing.assert_close(a, torch.tanh(mean + std * eps))
+    torch.testing.assert_close(logp, dist.log_prob(a.clamp(-0.999999, 0.999999)).sum(-1),
+                               rtol=1e-4, atol=1e-3)

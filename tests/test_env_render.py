@@ -10,8 +10,8 @@ from dgmrl_sumo.render import render_episode
 
 def test_render_episode_writes_an_animated_gif(tmp_path):
     out = tmp_path / "sub" / "episode.gif"
-    path = render_episode("left_turn", policy="constant_speed", run=None, out=out, seed=0, split="test",
-                          max_steps=30)
+    # SUMO's own driver: no crash can end these 30 steps early
+    path = render_episode("left_turn", policy="expert", run=None, out=out, seed=0, split="test", max_steps=30)
     assert path == out and out.is_file()
     assert [p.name for p in out.parent.iterdir()] == ["episode.gif"]  # no temporary file left
     with Image.open(out) as im:
@@ -22,7 +22,7 @@ def test_render_episode_writes_an_animated_gif(tmp_path):
             frames.append(np.asarray(im.convert("RGB")))
     assert frames[0].shape[2] == 3 and not np.array_equal(frames[0], frames[1])  # the ego moved
     red = [np.argwhere(np.all(f == (255, 0, 0), axis=-1)).mean(axis=0) for f in frames]
-    assert red[1][1] > red[0][1] + 10  # constant speed east along the main road: the red blob moves right
+    assert red[1][1] > red[0][1] + 10  # 3 s east along the main road: the red blob moves right
 
 
 def test_render_episode_bad_input(tmp_path):

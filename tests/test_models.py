@@ -131,6 +131,23 @@ def test_graph_encoder_outputs_node_embeddings():
         assert (h[obs["node_mask"][:, -1] == 0] == 0).all()
 
 
+def test_feature_norm_balances_modalities():
+    obs = make_obs()
+    torch.manual_seed(0)
+    on = build_encoder(EncoderConfig(fusion="concat"), F, N)
+    torch.manual_seed(0)
+    off = build_encoder(EncoderConfig(fusion="concat", feature_norm=False), F, N)
+    assert isinstance(off.image_norm, torch.nn.Identity) and isinstance(off.node_norm, torch.nn.Identity)
+    with torch.no_grad():
+        y = on(obs)
+        torch.testing.assert_close(y[:, :128].mean(-1), torch.zeros(3), atol=1e-4, rtol=0)
+        torch.testing.assert_close(y[:, :128].std(-1, unbiased=False), torch.ones(3), atol=0.05, rtol=0)
+        torch.testing.assert_close(
+            y[:, 128:192], on.node_norm(on.graph(obs["node_features"], obs["adjacency"], obs["node_mask"]))[:, 0]
+        )
+        assert off(obs).shape == y.shape
+
+
 def test_image_encoder_only_needs_bev_and_rejects_float():
     enc = encoder_for(("image", "stc_dgnn", "attention"))
     assert enc.obs_keys == ("bev",)
@@ -361,6 +378,7 @@ def test_normalized_adjacency_by_hand():
         ({"cnn_channels": []}, "encoder.cnn_channels: must be a non-empty list"),
         ({"cnn_channels": "16,64"}, "encoder.cnn_channels: must be a list"),
         ({"image_dim": 130}, "encoder.attention_heads: 4 does not divide encoder.image_dim 130"),
+        ({"feature_norm": "yes"}, "encoder.feature_norm: must be true or false"),
     ],
 )
 def test_bad_config_values_raise_user_input_error(kwargs, message):
@@ -413,3 +431,17 @@ def test_mlp_layout():
     assert kinds == ["Linear", "Tanh", "Linear", "Tanh", "Linear"]
     assert net(torch.zeros(2, 4)).shape == (2, 3)
     assert [type(m).__name__ for m in mlp(4, 3, hidden=())] == ["Linear"]
+
+
+def test_state_dict_round_trip_and_deepcopy():
+    import copy
+
+    enc = encoder_for(("both", "stc_dgnn", "attention"), seed=0)
+    other = encoder_for(("both", "stc_dgnn", "attention"), seed=1)
+    obs = make_obs()
+    with torch.no_grad():
+        ref = enc(obs)
+        assert not torch.allclose(other(obs), ref)
+        other.load_state_dict(enc.state_dict())
+        torch.testing.assert_close(other(obs), ref)
+        torch.testing.assert_close(copy.deepcopy(enc)(obs), ref)

@@ -72,6 +72,15 @@ def test_killed_worker_is_restarted_and_the_other_env_goes_on(venv):
         np.testing.assert_array_equal(obs[k][1], ref_obs[k])
     assert venv.restarts == [1, 0]
 
+    # a worker killed while its step is in flight (step_async sent, step_wait not yet called)
+    venv.step_async(actions)
+    os.kill(venv.worker_pids()[1], signal.SIGKILL)
+    obs, rewards, terms, truncs, infos = venv.step_wait()
+    if not infos["worker_restarted"][1]:  # it had answered before the signal landed: seen next step
+        obs, rewards, terms, truncs, infos = venv.step(actions)
+    assert infos["worker_restarted"].tolist() == [False, True] and truncs[1]
+    assert venv.observation_space.contains(obs) and venv.restarts == [1, 1]
+
 
 def test_same_step_autoreset_with_explicit_episode_seeds():
     venv = SumoVectorEnv({"scenario": "left_turn", "max_steps": 4}, 2)

@@ -25,7 +25,7 @@ whose frames were overwritten is ever sampled, and the check costs one compariso
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -167,7 +167,7 @@ class ReplayBuffer:
         terminated: np.ndarray,
         truncated: np.ndarray,
         valid: np.ndarray | None = None,
-        obs_extras: Mapping[str, np.ndarray] | None = None,
+        obs_extras: Mapping[str, np.ndarray] | Callable[[], Mapping[str, np.ndarray]] | None = None,
         next_extras: Mapping[str, np.ndarray] | None = None,
     ) -> None:
         """Add one vector-env step: arrays with a leading ``n_envs`` axis.
@@ -176,7 +176,9 @@ class ReplayBuffer:
         (``terminated | truncated``); the following ``add`` for that env starts a new episode from
         its ``obs``. ``valid`` (bool per env) skips envs whose step is not a transition, e.g. the
         reset step of gymnasium's NEXT_STEP autoreset. ``obs_extras`` is read only for envs that
-        start an episode in this call.
+        start an episode in this call; it may be a zero-argument callable returning the mapping,
+        called only then (e.g. ``lambda: agent.prior_stats(obs)``, which saves the prior forward
+        on most steps).
         """
         action = np.asarray(action, np.float32).reshape(self.n_envs, self.act_dim)
         reward = np.asarray(reward, np.float32).reshape(self.n_envs)
@@ -192,6 +194,8 @@ class ReplayBuffer:
                 continue
             recent = self._recent[i]
             if not recent:
+                if callable(obs_extras):
+                    obs_extras = obs_extras()
                 self._write_frame(obs, i, None, obs_extras)
                 recent.append(self.n_written - 1)
             elif self.check_consistency:
@@ -301,8 +305,12 @@ class ReplayBuffer:
         )
 
     # ------------------------------------------------------------------ resume
-    def state_dict(self) -> dict[str, np.ndarray]:
-        """Numpy arrays of the filled part (views: save them before adding again)."""
+    def state_dict(self, as_tensors: bool = False) -> dict[str, Any]:
+        """Numpy arrays of the filled part (views: save them before adding again).
+
+        ``as_tensors=True`` wraps the same memory in CPU torch tensors (zero copy): torch.save
+        then writes them as storages instead of pickling a copy of each array (about 4 GB
+        less peak memory for a full 200k buffer). :meth:`load_state_dict` accepts both."""
         size = min(self.n_written, self.capacity)
         sd = {f"frames/{k}": a[:size] for k, a in self.frames.items()}
         sd.update({f"extras/{k}": a[:size] for k, a in self.extras.items()})
@@ -314,10 +322,13 @@ class ReplayBuffer:
             recent[i, : len(r)] = r
         sd["recent"] = recent
         sd["meta"] = np.array([self.capacity, self.n_envs, self.act_dim, self.n_written], np.int64)
+        if as_tensors:
+            sd = {k: torch.from_numpy(np.ascontiguousarray(v)) for k, v in sd.items()}
         return sd
 
-    def load_state_dict(self, sd: Mapping[str, np.ndarray]) -> None:
-        """Restore from :meth:`state_dict` (same capacity, n_envs, spaces)."""
+    def load_state_dict(self, sd: Mapping[str, Any]) -> None:
+        """Restore from :meth:`state_dict` (same capacity, n_envs, spaces; arrays or tensors)."""
+        sd = {k: v.cpu().numpy() if isinstance(v, torch.Tensor) else v for k, v in sd.items()}
         cap, n_envs, act_dim, n_written = (int(x) for x in np.asarray(sd["meta"]))
         if (cap, n_envs, act_dim) != (self.capacity, self.n_envs, self.act_dim):
             raise ValueError(f"load_state_dict: buffer was (capacity, n_envs, act_dim)="

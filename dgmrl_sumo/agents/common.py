@@ -87,13 +87,22 @@ def atomic_torch_save(obj: Any, path: str | os.PathLike) -> None:
         raise
 
 
+def _numpy_safe_globals() -> list:
+    """What numpy arrays, scalars and dtypes need to load under weights_only (no code runs)."""
+    core = getattr(np, "_core", None) or np.core  # numpy 2 / numpy 1
+    names = [core.multiarray._reconstruct, core.multiarray.scalar, np.ndarray, np.dtype]
+    return names + sorted({type(np.dtype(c)) for c in "?bBhHiIlLqQefdgFDGUSO"}, key=str)
+
+
 def load_checkpoint(path: str | os.PathLike, device: torch.device | str = "cpu") -> dict:
-    """torch.load with weights_only; a missing or unreadable file is a UserInputError."""
+    """torch.load with weights_only (numpy arrays, scalars and RNG states allowed); a missing or
+    unreadable file is a UserInputError."""
     path = Path(path)
     if not path.is_file():
         raise UserInputError(f"{path}: no such file")
     try:
-        return torch.load(path, map_location=device, weights_only=True)
+        with torch.serialization.safe_globals(_numpy_safe_globals()):
+            return torch.load(path, map_location=device, weights_only=True)
     except Exception as e:  # noqa: BLE001 - any unpickling failure means a bad file
         raise UserInputError(f"{path}: not a readable checkpoint ({type(e).__name__}: {e})") from e
 

@@ -201,6 +201,7 @@ class SACKL:
         self.obs_keys = tuple(self.encoder.obs_keys)
         self.generator = torch.Generator().manual_seed(cfg.seed + 7)  # act() sampling
         self.n_updates = 0
+        self._acting_only = False  # set by from_state_dict when the prior was left out
 
     # ------------------------------------------------------------------ helpers
     @property
@@ -266,6 +267,8 @@ class SACKL:
 
     def update(self, batch: Batch) -> dict[str, float]:
         """One gradient step of critic (Q1, Q2, V, encoder), actor and alpha; polyak target."""
+        if self._acting_only:
+            raise RuntimeError("this agent was loaded without its expert prior: acting only")
         dev = self.device
         keys = set(self.obs_keys) | (set(self.prior.obs_keys) if self.prior else set())
         obs = {k: batch.obs[k].to(dev, non_blocking=True) for k in keys if k in batch.obs}
@@ -349,7 +352,7 @@ class SACKL:
 
     def load_state_dict(self, sd: Mapping[str, Any]) -> None:
         """Restore everything :meth:`state_dict` wrote (same configs)."""
-        if bool(sd.get("has_prior")) != (self.prior is not None):
+        if bool(sd.get("has_prior")) != (self.prior is not None) and not self._acting_only:
             raise UserInputError("checkpoint: trained " + ("with" if sd.get("has_prior")
                                  else "without") + " an expert prior, this agent differs")
         self.nets.load_state_dict(sd["nets"])
@@ -365,12 +368,19 @@ class SACKL:
     @classmethod
     def from_state_dict(cls, sd: Mapping[str, Any], prior: ExpertPrior | None = None,
                         device: str | torch.device = "cpu") -> SACKL:
-        """Rebuild an agent from :meth:`state_dict` alone (configs and spaces are inside);
-        pass the prior it was trained with if it had one."""
+        """Rebuild an agent from :meth:`state_dict` alone (configs and spaces are inside).
+
+        Pass the prior it was trained with to continue training; without it, an agent trained
+        with a prior is loaded for acting only (``act`` works, ``update`` raises)."""
         if not isinstance(sd, Mapping) or sd.get("format") != "dgmrl_sumo.sac_kl/1":
             raise UserInputError("checkpoint: not a SACKL state (format dgmrl_sumo.sac_kl/1)")
+        cfg = SACKLConfig.from_dict(sd["config"])
+        acting_only = bool(sd.get("has_prior")) and prior is None
+        if acting_only:  # same (unsquashed) policy head as in training; update() is refused
+            cfg = dataclasses.replace(cfg, squash=False)
         agent = cls(sd["obs_spec"], int(sd["act_dim"]), EncoderConfig.from_dict(sd["encoder"]),
-                    SACKLConfig.from_dict(sd["config"]), prior, device)
+                    cfg, prior, device)
+        agent._acting_only = acting_only
         agent.load_state_dict(sd)
         return agent
 

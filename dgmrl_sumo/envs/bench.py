@@ -9,16 +9,32 @@ import numpy as np
 from dgmrl_sumo.errors import UserInputError
 
 
-def _env_steps_per_s(env, steps: int, rng: np.random.Generator, seed: int) -> tuple[float, int]:
+def _env_steps_per_s(env, steps: int, rng: np.random.Generator, seed: int) -> tuple[float, float, int]:
+    """(steps per wall second, per CPU second of this process, episodes), resets included."""
     env.reset(seed=seed)
     episodes = 0
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), time.process_time()
     for _ in range(steps):
         _, _, terminated, truncated, _ = env.step(rng.uniform(-1, 1, 2).astype(np.float32))
         if terminated or truncated:
             episodes += 1
             env.reset()
-    return steps / (time.perf_counter() - start), episodes
+    wall, cpu = time.perf_counter() - start, time.process_time() - cpu
+    return steps / wall, steps / max(cpu, 1e-9), episodes
+
+
+def _cpu_s_of(pids: list[int]) -> float:
+    """CPU seconds (user + system) used so far by these processes (Linux /proc; 0 elsewhere)."""
+    total = 0.0
+    tick = os.sysconf("SC_CLK_TCK") if hasattr(os, "sysconf") else 100
+    for pid in pids:
+        try:
+            with open(f"/proc/{pid}/stat") as fh:
+                fields = fh.read().rsplit(")", 1)[1].split()
+            total += (int(fields[11]) + int(fields[12])) / tick
+        except (OSError, IndexError, ValueError):
+            pass
+    return total
 
 
 def _raw_sumo_steps_per_s(env, steps: int, seed: int) -> float:
@@ -33,7 +49,8 @@ def _raw_sumo_steps_per_s(env, steps: int, seed: int) -> float:
     return steps / (time.perf_counter() - start)
 
 
-def _vector_steps_per_s(scenario: str, workers: int, steps: int, seed: int) -> float:
+def _vector_steps_per_s(scenario: str, workers: int, steps: int, seed: int) -> tuple[float, float]:
+    """(env steps per wall second over all workers, CPU ms per env step of parent + workers)."""
     from dgmrl_sumo.envs.vector import make_vector_env
 
     venv = make_vector_env(scenario, workers)
@@ -43,16 +60,20 @@ def _vector_steps_per_s(scenario: str, workers: int, steps: int, seed: int) -> f
         for _ in range(20):
             venv.step(rng.uniform(-1, 1, (workers, 2)))
         n = max(1, steps // workers)
-        start = time.perf_counter()
+        pids = venv.worker_pids()
+        start, cpu0, wcpu0 = time.perf_counter(), time.process_time(), _cpu_s_of(pids)
         for _ in range(n):
             venv.step(rng.uniform(-1, 1, (workers, 2)))
-        return n * workers / (time.perf_counter() - start)
+        wall = time.perf_counter() - start
+        cpu = time.process_time() - cpu0 + _cpu_s_of(pids) - wcpu0
+        return n * workers / wall, 1000.0 * cpu / (n * workers)
     finally:
         venv.close()
 
 
 def bench_env(scenario: str, steps: int = 3000, workers: int = 1, seed: int = 0) -> dict:
-    """Steps per second of the full env (random actions, one process), of raw SUMO, and of workers."""
+    """Steps per second of the full env (random actions, one process, resets included), of raw SUMO
+    stepping, and of `workers` worker processes (vector_speedup = vector / single env rate)."""
     from dgmrl_sumo.envs.driving_env import DrivingEnv
 
     if steps < 1:
@@ -63,7 +84,7 @@ def bench_env(scenario: str, steps: int = 3000, workers: int = 1, seed: int = 0)
     env = DrivingEnv(scenario)
     rng = np.random.default_rng(seed)
     _env_steps_per_s(env, min(steps, 200), rng, seed)  # warm-up: caches, first SUMO start
-    env_sps, episodes = _env_steps_per_s(env, steps, rng, seed)
+    env_sps, env_cpu_sps, episodes = _env_steps_per_s(env, steps, rng, seed)
     sumo_sps = _raw_sumo_steps_per_s(env, steps, seed)
     result = {
         "scenario": scenario,
@@ -73,11 +94,14 @@ def bench_env(scenario: str, steps: int = 3000, workers: int = 1, seed: int = 0)
         "sumo_steps_per_s": round(sumo_sps, 1),
         "env_over_sumo": round(env_sps / sumo_sps, 3),
         "sim_s_per_wall_s": round(env_sps * 0.1, 1),
+        "cpu_steps_per_s": round(env_cpu_sps, 1),  # per CPU second of the process: less load-dependent
     }
     if workers > 1:
-        vec_sps = _vector_steps_per_s(scenario, workers, steps, seed)
+        vec_sps, vec_cpu_ms = _vector_steps_per_s(scenario, workers, steps, seed)
         result.update({"workers": workers, "vector_steps_per_s": round(vec_sps, 1),
-                       "vector_speedup": round(vec_sps / env_sps, 2)})
+                       "vector_speedup": round(vec_sps / env_sps, 2),
+                       "vector_cpu_ms_per_step": round(vec_cpu_ms, 3),
+                       "cpu_ms_per_step": round(1000.0 / env_cpu_sps, 3)})
     # Wall-clock rates depend on what else runs: the 1-minute load average before and after
     # (compare with os.cpu_count(); a busy machine lowers every figure above).
     result.update({"load_1min": [load_before, _load_1min()], "cpus": os.cpu_count()})

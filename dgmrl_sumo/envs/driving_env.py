@@ -66,6 +66,11 @@ class DrivingEnv(gym.Env):
     `split` ("train" or "test" traffic seeds), `n_nodes`, `radius`, `tau`, `max_steps`,
     `ego_driver` ("agent", or "sumo" for SUMO's own driver: the action is ignored and
     info["expert_action"] says what SUMO did, in the action space).
+
+    Step info: is_success, collision, traffic_seed; collisions [(collider, victim, type)] on a
+    collision; timeout and episode_steps at the end. `states` holds the vehicles of the last
+    observed step. libsumo runs one simulation per process: one env per process steps at a
+    time (SumoVectorEnv runs several in worker processes).
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 10}

@@ -119,6 +119,7 @@ class SumoVectorEnv(gym.vector.VectorEnv):
         self.env_kwargs = dict(env_kwargs)
         self._ctx = mp.get_context(context)
         space = self.single_observation_space
+        # one shared block per observation key, (n_envs, *shape): workers write, the parent copies out
         self._buffers = {k: self._ctx.RawArray("B", self.num_envs * int(np.prod(space[k].shape)) * space[k].dtype.itemsize)
                          for k in space.spaces}
         self._views = _shared_views(self._buffers, space, self.num_envs)

@@ -93,21 +93,25 @@ class EvolvingWeight(nn.Module):
         b, _, _, i = h_seq.shape
         o = self.out_dim
         # The GRU input projection Z_t W_ih^T is computed as H_t^T (P_t W_ih^T): equal, and
-        # cheaper while N < in (P_t W_ih^T is small and computed for all steps at once).
+        # cheaper while N < in; adding it inside baddbmm saves a pass over the gates.
+        # Gates are kept as separate tensors (split once, outside the loop) and the updates
+        # use addcmul / lerp: on CPU this runs ~1.5x faster than slicing one (.., 3 out) tensor
+        # per step, whose backward zero-fills or concatenates full-size gradients.
         pw = self.pool(h_seq, mask_seq) @ self.weight_ih.t()  # (B, T, N, 3 out)
-        ht = h_seq.transpose(-1, -2)  # (B, T, in, N)
+        pw_r, pw_z, pw_n = (p.unbind(1) for p in pw.split(o, dim=-1))
+        ht = h_seq.transpose(-1, -2).unbind(1)  # T x (B, in, N)
+        w_hr, w_hz, w_hn = self.weight_hh.split(o)
+        b_r, b_z, _ = (self.bias_ih + self.bias_hh).split(o)
+        b_in, b_hn = self.bias_ih[2 * o :], self.bias_hh[2 * o :]
         w = self.w0.expand(b, i, o)
         out = []
-        # unbind/split/chunk rather than indexing: their backward does not zero-fill a
-        # full-size gradient per slice (that alone made the backward pass ~4x slower on CPU).
-        for ht_t, pw_t in zip(ht.unbind(1), pw.unbind(1)):
-            gi = torch.baddbmm(self.bias_ih, ht_t, pw_t)  # (B, in, 3 out)
-            gh = torch.addmm(self.bias_hh, w.reshape(b * i, o), self.weight_hh.t()).view(b, i, 3 * o)
-            gi_rz, gi_n = gi.split([2 * o, o], dim=-1)
-            gh_rz, gh_n = gh.split([2 * o, o], dim=-1)
-            r, z = torch.sigmoid(gi_rz + gh_rz).chunk(2, dim=-1)
-            n = torch.tanh(gi_n + r * gh_n)
-            w = n + z * (w - n)
+        for t in range(len(ht)):
+            flat = w.reshape(b * i, o)
+            r = torch.sigmoid(torch.baddbmm(torch.addmm(b_r, flat, w_hr.t()).view(b, i, o), ht[t], pw_r[t]))
+            z = torch.sigmoid(torch.baddbmm(torch.addmm(b_z, flat, w_hz.t()).view(b, i, o), ht[t], pw_z[t]))
+            gh_n = torch.addmm(b_hn, flat, w_hn.t()).view(b, i, o)
+            n = torch.tanh(torch.addcmul(torch.baddbmm(b_in, ht[t], pw_n[t]), r, gh_n))
+            w = torch.lerp(n, w, z)  # (1 - z) * n + z * w
             out.append(w)
         return torch.stack(out, dim=1)
 

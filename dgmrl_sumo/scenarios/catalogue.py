@@ -50,7 +50,7 @@ class Scenario:
             raise UserInputError(f"split: unknown value {split!r} (choose from {', '.join(SPLITS)})")
         return self.seeds[split]
 
-    def replace(self, **changes: Any) -> "Scenario":
+    def replace(self, **changes: Any) -> Scenario:
         return dataclasses.replace(self, **changes)
 
 

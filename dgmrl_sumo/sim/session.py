@@ -158,6 +158,7 @@ class SumoSession:
             except Exception:  # noqa: BLE001 - closing a dead simulation must not raise
                 pass
             self.running = False
+            self.loaded_by = None
             if _SESSION_OWNER is self:
                 _SESSION_OWNER = None
 

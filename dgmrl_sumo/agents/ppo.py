@@ -1,0 +1,367 @@
+"""PPO (the paper's baseline [35]): clipped surrogate, GAE(lambda), entropy bonus, CNN on the BEV.
+
+One scene encoder (the `encoder:` block; experiments/ppo.yaml uses the image CNN) is shared by the
+actor and the critic, as in the Atari PPO of the original paper. The policy is a diagonal Gaussian
+with a state-independent log-std (a parameter, initialised at `init_log_std`) and a linear mean;
+samples are NOT squashed: the raw sample is what the log-prob and the ratio use, the env executes
+it clipped to [-1, 1]. Deterministic actions are the clipped mean.
+
+Per update, on a rollout of T steps x n envs (advantages from :func:`compute_gae`):
+
+    ratio   = exp(log pi(a|s) - log pi_old(a|s))
+    policy  = mean(max(-A ratio, -A clip(ratio, 1 - clip, 1 + clip)))   (A normalised per minibatch)
+    value   = 1/2 mean((V(s) - R)^2),  R = A + V_old
+    loss    = policy + value_coef value - entropy_coef entropy
+
+`epochs` passes over the rollout in shuffled minibatches, gradient norm clipped at max_grad_norm.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import torch
+from torch import nn
+
+from dgmrl_sumo.agents.common import (
+    graph_dims,
+    make_adam,
+    obs_spec,
+    obs_to_tensors,
+    resolve_device,
+    spec_to_plain,
+)
+from dgmrl_sumo.agents.distributions import gaussian_entropy, gaussian_log_prob
+from dgmrl_sumo.errors import UserInputError
+from dgmrl_sumo.models import EncoderConfig, build_encoder
+from dgmrl_sumo.models.heads import mlp
+
+FORMAT = "dgmrl_sumo.ppo/1"
+
+
+@dataclass
+class PPOConfig:
+    """The `ppo:` block of a config (experiments/defaults.yaml documents each key)."""
+
+    lr: float = 3e-4
+    rollout_steps: int = 1024
+    epochs: int = 4
+    minibatch_size: int = 64
+    gamma: float = 0.99
+    gae_lambda: float = 0.95
+    clip: float = 0.2
+    entropy_coef: float = 0.01
+    value_coef: float = 0.5
+    max_grad_norm: float = 0.5
+    hidden: tuple[int, ...] = (256, 256)
+    init_log_std: float = -0.5
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        self.hidden = tuple(int(h) for h in self.hidden)
+        for name in ("rollout_steps", "epochs", "minibatch_size"):
+            value = getattr(self, name)
+            if not isinstance(value, int) or value < 1:
+                raise UserInputError(f"ppo.{name}: must be an integer >= 1, got {value!r}")
+        if not 0 <= self.gamma <= 1 or not 0 <= self.gae_lambda <= 1:
+            raise UserInputError("ppo: gamma and gae_lambda must be in [0, 1]")
+        if self.clip <= 0 or self.lr <= 0:
+            raise UserInputError("ppo: clip and lr must be > 0")
+        if not self.hidden:
+            raise UserInputError("ppo.hidden: needs at least one layer")
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any] | None, seed: int = 0) -> PPOConfig:
+        """From the yaml `ppo:` block; unknown keys raise UserInputError."""
+        data = dict(data or {})
+        known = [f.name for f in dataclasses.fields(cls)]
+        for key in data:
+            if key not in known:
+                raise UserInputError(f"ppo.{key}: unknown key (known: {', '.join(known)})")
+        return cls(**{"seed": seed, **data})
+
+    def to_dict(self) -> dict[str, Any]:
+        d = dataclasses.asdict(self)
+        d["hidden"] = list(self.hidden)
+        return d
+
+
+def compute_gae(rewards: np.ndarray, values: np.ndarray, next_values: np.ndarray, terminated: np.ndarray,
+                truncated: np.ndarray, gamma: float, lam: float) -> tuple[np.ndarray, np.ndarray]:
+    """GAE(lambda) advantages and returns over a rollout, arrays (T, n_envs).
+
+    ``next_values[t]`` is the value of the state that followed step t in the same episode: V(s_{t+1})
+    for a step that did not end its episode (for the rollout's last step, V of the observation after
+    it), V(final obs) for a truncated step; it is ignored for a terminated step (no future there).
+    The recursion stops at every episode end, terminated or truncated:
+
+        delta_t = r_t + gamma (1 - terminated_t) next_values_t - values_t
+        A_t     = delta_t + gamma lam (1 - done_t) A_{t+1}
+    """
+    rewards, values, next_values = (np.asarray(x, np.float64) for x in (rewards, values, next_values))
+    term = np.asarray(terminated, bool)
+    done = term | np.asarray(truncated, bool)
+    adv = np.zeros_like(rewards)
+    last = np.zeros(rewards.shape[1:])
+    for t in range(rewards.shape[0] - 1, -1, -1):
+        delta = rewards[t] + gamma * np.where(term[t], 0.0, next_values[t]) - values[t]
+        last = delta + gamma * lam * np.where(done[t], 0.0, last)
+        adv[t] = last
+    return adv.astype(np.float32), (adv + values).astype(np.float32)
+
+
+class RolloutBuffer:
+    """One rollout of T steps x n envs: observations (the keys the networks read), raw sampled
+    actions, executed (clipped) actions, log-probs, values, shaped rewards, the env's own rewards,
+    terminated / truncated flags and V(final obs) of truncated steps. `state_dict` holds the filled
+    part, so a run stopped mid-rollout resumes it exactly."""
+
+    def __init__(self, steps: int, n_envs: int, spec: Mapping[str, tuple[tuple[int, ...], np.dtype]],
+                 keys: tuple[str, ...], act_dim: int) -> None:
+        self.steps, self.n_envs, self.keys, self.act_dim = int(steps), int(n_envs), tuple(keys), int(act_dim)
+        shape = (self.steps, self.n_envs)
+        self.obs = {k: np.zeros(shape + tuple(spec[k][0]), dtype=spec[k][1]) for k in self.keys}
+        self.raw_actions = np.zeros(shape + (act_dim,), np.float32)
+        self.actions = np.zeros(shape + (act_dim,), np.float32)
+        self.log_probs = np.zeros(shape, np.float32)
+        self.values = np.zeros(shape, np.float32)
+        self.rewards = np.zeros(shape, np.float32)
+        self.env_rewards = np.zeros(shape, np.float32)
+        self.terminated = np.zeros(shape, bool)
+        self.truncated = np.zeros(shape, bool)
+        self.final_values = np.zeros(shape, np.float32)
+        self.pos = 0
+
+    _ARRAYS = ("raw_actions", "actions", "log_probs", "values", "rewards", "env_rewards", "terminated",
+               "truncated", "final_values")
+
+    @property
+    def full(self) -> bool:
+        return self.pos >= self.steps
+
+    def add(self, obs: Mapping[str, np.ndarray], raw_actions, actions, log_probs, values, rewards, env_rewards,
+            terminated, truncated, final_values) -> None:
+        """One vector step (arrays with a leading n_envs axis)."""
+        if self.full:
+            raise RuntimeError("rollout buffer is full")
+        t = self.pos
+        for k in self.keys:
+            self.obs[k][t] = obs[k]
+        for name, value in zip(self._ARRAYS, (raw_actions, actions, log_probs, values, rewards, env_rewards,
+                                              terminated, truncated, final_values)):
+            getattr(self, name)[t] = value
+        self.pos += 1
+
+    def next_values(self, last_values: np.ndarray) -> np.ndarray:
+        """V of the state after each step within its episode (see compute_gae)."""
+        nxt = np.concatenate([self.values[1:], np.asarray(last_values, np.float32)[None]], axis=0)
+        return np.where(self.truncated, self.final_values, nxt)
+
+    def flat(self, name: str) -> np.ndarray:
+        """(T * n, ...) view of an array (obs keys as "obs:<key>")."""
+        arr = self.obs[name[4:]] if name.startswith("obs:") else getattr(self, name)
+        return arr.reshape((-1,) + arr.shape[2:])
+
+    def reset(self) -> None:
+        self.pos = 0
+
+    def state_dict(self) -> dict[str, Any]:
+        """The filled part as CPU tensors (copies; an empty numpy array would not load under
+        weights_only, an empty tensor does)."""
+        p = self.pos
+
+        def t(a: np.ndarray) -> torch.Tensor:
+            return torch.from_numpy(a[:p].copy())
+
+        return {"pos": p, "obs": {k: t(v) for k, v in self.obs.items()},
+                **{name: t(getattr(self, name)) for name in self._ARRAYS}}
+
+    def load_state_dict(self, sd: Mapping[str, Any]) -> None:
+        p = int(sd["pos"])
+        if p > self.steps or set(sd["obs"]) != set(self.keys):
+            raise UserInputError("checkpoint: its rollout does not fit this run's ppo settings")
+        for k in self.keys:
+            self.obs[k][:p] = np.asarray(sd["obs"][k])
+        for name in self._ARRAYS:
+            getattr(self, name)[:p] = np.asarray(sd[name])
+        self.pos = p
+
+
+class PPOAgent:
+    """Actor-critic with a shared scene encoder, trained by PPO.
+
+    Args:
+        obs_space: gymnasium Dict space (or ``{key: (shape, dtype)}``) of one observation.
+        act_dim: action size (2).
+        encoder_cfg: the scene encoder (the paper's PPO: modalities image, the BEV CNN).
+        cfg: :class:`PPOConfig`.
+        device: "cpu", "cuda" or "auto".
+    """
+
+    def __init__(self, obs_space: Any, act_dim: int, encoder_cfg: EncoderConfig | None = None,
+                 cfg: PPOConfig | None = None, device: str | torch.device = "cpu") -> None:
+        self.spec = obs_spec(obs_space)
+        self.act_dim = int(act_dim)
+        self.encoder_cfg = encoder_cfg or EncoderConfig(modalities="image")
+        self.cfg = cfg or PPOConfig()
+        self.device = resolve_device(device)
+        f_dim, n_nodes = graph_dims(self.spec)
+        with torch.random.fork_rng(devices=[]):
+            torch.manual_seed(self.cfg.seed)
+            encoder = build_encoder(self.encoder_cfg, f_dim, n_nodes)
+            d = encoder.out_dim
+            self.nets = nn.ModuleDict({
+                "encoder": encoder,
+                "actor": mlp(d, self.act_dim, self.cfg.hidden, nn.Tanh),
+                "critic": mlp(d, 1, self.cfg.hidden, nn.Tanh),
+            })
+            # small initial policy output: the first actions are ~N(0, std), not saturated
+            with torch.no_grad():
+                self.nets["actor"][-1].weight.mul_(0.01)
+                self.nets["actor"][-1].bias.zero_()
+        self.log_std = nn.Parameter(torch.full((self.act_dim,), float(self.cfg.init_log_std)))
+        self.nets["log_std"] = nn.ParameterList([self.log_std])
+        self.nets.to(self.device)
+        self.log_std = self.nets["log_std"][0]
+        self.params = list(self.nets.parameters())
+        self.opt = make_adam(self.params, self.cfg.lr)
+        self.obs_keys = tuple(encoder.obs_keys)
+        self.generator = torch.Generator().manual_seed(self.cfg.seed + 11)  # action sampling
+        self.n_updates = 0
+
+    # ------------------------------------------------------------------ networks
+    def _forward(self, obs_t: Mapping[str, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        feat = self.nets["encoder"](obs_t)
+        mean = self.nets["actor"](feat)
+        std = self.log_std.exp().expand_as(mean)
+        return mean, std, self.nets["critic"](feat).squeeze(-1)
+
+    def _tensors(self, obs: Mapping[str, Any]):
+        return obs_to_tensors(obs, self.obs_keys, self.spec, self.device)
+
+    @torch.no_grad()
+    def act(self, obs: Mapping[str, Any], deterministic: bool = False) -> np.ndarray:
+        """Executed actions in [-1, 1]: batched (n, ...) -> (n, act_dim), one observation ->
+        (act_dim,). Deterministic: the clipped mean; otherwise a clipped sample."""
+        t, unbatched = self._tensors(obs)
+        mean, std, _ = self._forward(t)
+        a = mean if deterministic else mean + std * self._noise(mean.shape)
+        a = a.clamp(-1.0, 1.0).cpu().numpy().astype(np.float32)
+        return a[0] if unbatched else a
+
+    def _noise(self, shape) -> torch.Tensor:
+        return torch.randn(shape, generator=self.generator).to(self.device)
+
+    @torch.no_grad()
+    def sample(self, obs: Mapping[str, Any]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """For a batch of observations: (raw sampled actions, their log-probs, values V(s))."""
+        t, _ = self._tensors(obs)
+        mean, std, value = self._forward(t)
+        raw = mean + std * self._noise(mean.shape)
+        logp = gaussian_log_prob(raw, mean, std)
+        return (raw.cpu().numpy().astype(np.float32), logp.cpu().numpy().astype(np.float32),
+                value.cpu().numpy().astype(np.float32))
+
+    @torch.no_grad()
+    def value(self, obs: Mapping[str, Any]) -> np.ndarray:
+        """V(s) of a batch of observations."""
+        t, _ = self._tensors(obs)
+        return self._forward(t)[2].cpu().numpy().astype(np.float32)
+
+    # ------------------------------------------------------------------ learning
+    def update(self, obs: Mapping[str, np.ndarray], raw_actions: np.ndarray, old_log_probs: np.ndarray,
+               advantages: np.ndarray, returns: np.ndarray, rng: np.random.Generator) -> dict[str, float]:
+        """PPO epochs over flat arrays (N, ...); minibatch order from ``rng``. Mean losses."""
+        cfg, dev = self.cfg, self.device
+        obs_t = {k: torch.from_numpy(np.ascontiguousarray(obs[k])).to(dev) for k in self.obs_keys}
+        act_t, old_t, adv_t, ret_t = (torch.from_numpy(np.asarray(x, np.float32)).to(dev)
+                                      for x in (raw_actions, old_log_probs, advantages, returns))
+        n = len(adv_t)
+        sums: dict[str, float] = {}
+        count = 0
+        for _ in range(cfg.epochs):
+            perm = torch.from_numpy(rng.permutation(n)).to(dev)
+            for start in range(0, n, cfg.minibatch_size):
+                idx = perm[start:start + cfg.minibatch_size]
+                mean, std, value = self._forward({k: v[idx] for k, v in obs_t.items()})
+                logp = gaussian_log_prob(act_t[idx], mean, std)
+                log_ratio = logp - old_t[idx]
+                ratio = log_ratio.exp()
+                adv = adv_t[idx]
+                if len(idx) > 1:
+                    adv = (adv - adv.mean()) / (adv.std() + 1e-8)
+                policy_loss = torch.max(-adv * ratio, -adv * ratio.clamp(1 - cfg.clip, 1 + cfg.clip)).mean()
+                value_loss = 0.5 * (value - ret_t[idx]).pow(2).mean()
+                entropy = gaussian_entropy(std).mean()
+                loss = policy_loss + cfg.value_coef * value_loss - cfg.entropy_coef * entropy
+                self.opt.zero_grad(set_to_none=True)
+                loss.backward()
+                if cfg.max_grad_norm:
+                    nn.utils.clip_grad_norm_(self.params, cfg.max_grad_norm)
+                self.opt.step()
+                with torch.no_grad():
+                    stats = torch.stack([policy_loss, value_loss, entropy, ((ratio - 1) - log_ratio).mean(),
+                                         ((ratio - 1).abs() > cfg.clip).float().mean()]).tolist()
+                for k, v in zip(("policy_loss", "value_loss", "entropy", "approx_kl", "clip_frac"), stats):
+                    sums[k] = sums.get(k, 0.0) + v
+                count += 1
+        self.n_updates += 1
+        out = {k: v / max(count, 1) for k, v in sums.items()}
+        out["std"] = float(self.log_std.detach().exp().mean())
+        return out
+
+    # ------------------------------------------------------------------ save / load
+    def state_dict(self) -> dict[str, Any]:
+        """Networks, optimiser, sampling RNG, update count, configs and the observation spec."""
+        return {
+            "format": FORMAT,
+            "config": self.cfg.to_dict(),
+            "encoder": self.encoder_cfg.to_dict(),
+            "obs_spec": spec_to_plain(self.spec),
+            "act_dim": self.act_dim,
+            "nets": self.nets.state_dict(),
+            "opt": self.opt.state_dict(),
+            "generator": self.generator.get_state(),
+            "n_updates": self.n_updates,
+        }
+
+    def load_state_dict(self, sd: Mapping[str, Any]) -> None:
+        self.nets.load_state_dict(sd["nets"])
+        self.opt.load_state_dict(sd["opt"])
+        self.generator.set_state(sd["generator"].cpu())
+        self.n_updates = int(sd["n_updates"])
+
+    @classmethod
+    def from_state_dict(cls, sd: Mapping[str, Any], device: str | torch.device = "cpu") -> PPOAgent:
+        """Rebuild from :meth:`state_dict` alone (configs and spaces are inside)."""
+        if not isinstance(sd, Mapping) or sd.get("format") != FORMAT:
+            raise UserInputError(f"checkpoint: not a PPO agent state (format {FORMAT})")
+        agent = cls(sd["obs_spec"], int(sd["act_dim"]), EncoderConfig.from_dict(sd["encoder"]),
+                    PPOConfig(**sd["config"]), device)
+        agent.load_state_dict(sd)
+        return agent
+
+    def train(self, mode: bool = True) -> PPOAgent:
+        self.nets.train(mode)
+        return self
+
+    def eval(self) -> PPOAgent:
+        return self.train(False)
+
+
+def build_ppo_agent(config: dict, obs_space: Any, device: str | torch.device = "cpu") -> PPOAgent:
+    """The PPO agent of a resolved config (its `encoder:` and `ppo:` blocks and seed)."""
+    return PPOAgent(obs_space, 2, EncoderConfig.from_dict(config["encoder"]),
+                    PPOConfig.from_dict(config["ppo"], seed=int(config["seed"])), device)
+
+
+def load_ppo_agent(checkpoint: Mapping[str, Any], device: str | torch.device = "cpu") -> PPOAgent:
+    """The (eval-mode) PPO agent of a training checkpoint dict (last.pt or best.pt)."""
+    if "agent" not in checkpoint:
+        raise UserInputError("checkpoint: holds no agent")
+    return PPOAgent.from_state_dict(checkpoint["agent"], device).eval()
+

@@ -1,0 +1,196 @@
+"""`make bench`: the success table (paper Tables I-III) from every trained run plus reference drivers.
+
+Runs are found under runs/ and checkpoints/ as <root>/<scenario>/<method>/<seed folder>/ with a
+config.yaml and checkpoints/best.pt (or last.pt). Per (method, scenario): success rate = mean over
+seeds of each seed's success rate; the 95% Wilson interval is over all pooled test episodes.
+"""
+from __future__ import annotations
+
+import csv
+import io
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from dgmrl_sumo.evaluate import evaluate_run, wilson_interval
+from dgmrl_sumo.paths import EXPERIMENTS_DIR, PROJECT_ROOT, display
+from dgmrl_sumo.rollout import EpisodeResult, iter_episodes
+
+BENCH_COLUMNS = ["method", "scenario", "episodes", "success_rate", "ci_low", "ci_high", "collision_rate",
+                 "timeout_rate", "mean_time_to_goal_s", "seeds"]
+SCENARIOS = ("left_turn", "roundabout_easy", "roundabout_medium", "roundabout_hard")
+TABLE1_METHODS = {"gail": "GAIL", "ppo": "PPO", "sac_lstm": "SAC", "eprl": "EPRL", "dgmrl": "DGMRL"}
+TABLE2_METHODS = {"dgmrl_gcn": "GCN", "dgmrl_gcn_gru": "GCN+GRU", "dgmrl": "STC-DGNN"}
+TABLE3_METHODS = {"dgmrl_concat": "Concat", "dgmrl": "Attention"}
+REFERENCE_DRIVERS = ("expert", "constant_speed")
+PAPER_DIR = EXPERIMENTS_DIR / "paper_reference"
+
+
+@dataclass
+class RunRef:
+    method: str
+    scenario: str
+    seed_name: str
+    path: Path
+
+
+def find_runs(roots: list[Path]) -> list[RunRef]:
+    """Every trained run folder under the roots (<root>/<scenario>/<method>/<seed>/checkpoints/*.pt)."""
+    found = []
+    for root in roots:
+        if not root.is_dir():
+            continue
+        for cfg in sorted(root.glob("*/*/*/config.yaml")):
+            run = cfg.parent
+            ck = run / "checkpoints"
+            if (ck / "best.pt").is_file() or (ck / "last.pt").is_file():
+                found.append(RunRef(method=run.parent.name, scenario=run.parent.parent.name,
+                                    seed_name=run.name, path=run))
+    return found
+
+
+def aggregate(method: str, scenario: str, per_seed: list[list[EpisodeResult]]) -> dict:
+    """One bench row from the episodes of each seed."""
+    pooled = [r for seed in per_seed for r in seed]
+    n = len(pooled)
+    successes = sum(r.success for r in pooled)
+    lo, hi = wilson_interval(successes, n)
+    ttg = [r.time_to_goal_s for r in pooled if r.success]
+    return {
+        "method": method, "scenario": scenario, "episodes": n,
+        "success_rate": float(np.mean([np.mean([r.success for r in s]) for s in per_seed])),
+        "ci_low": lo, "ci_high": hi,
+        "collision_rate": sum(r.collision for r in pooled) / n,
+        "timeout_rate": sum(r.timeout for r in pooled) / n,
+        "mean_time_to_goal_s": float(np.mean(ttg)) if ttg else float("nan"),
+        "seeds": len(per_seed),
+    }
+
+
+def reference_rows(episodes: int, workers: int, progress: bool, scenarios=SCENARIOS) -> list[dict]:
+    from tqdm import tqdm
+
+    rows = []
+    seeds = list(range(episodes))
+    for scenario in scenarios:
+        for driver in REFERENCE_DRIVERS:
+            results = list(tqdm(iter_episodes(scenario, driver, seeds, workers=workers, env_kwargs={"split": "test"}),
+                                total=episodes, desc=f"{driver} {scenario}", disable=not progress, unit="ep",
+                                leave=False))
+            rows.append(aggregate(driver, scenario, [results]))
+    return rows
+
+
+def _fmt_rate(row: dict | None) -> str:
+    if row is None:
+        return "not trained"
+    return f"{row['success_rate']:.3f} [{row['ci_low']:.2f}, {row['ci_high']:.2f}]"
+
+
+def _read_paper_table(name: str) -> list[dict]:
+    path = PAPER_DIR / name
+    if not path.is_file():
+        return []
+    with open(path, newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+def format_markdown(rows: list[dict], episodes: int) -> str:
+    """bench.md: our tables (with reference drivers and not-trained rows) and the paper's figures."""
+    by_key = {(r["method"], r["scenario"]): r for r in rows}
+    lines = [
+        "# Benchmark: success rate on held-out test traffic",
+        "",
+        f"Each cell: success rate (mean over seeds) [95% Wilson interval over the pooled episodes]; "
+        f"{episodes} test episodes per seed. Produced by `make bench EPISODES={episodes}`.",
+        "",
+        "## Table I (ours, SUMO)",
+        "",
+        "| method | " + " | ".join(SCENARIOS) + " | seeds |",
+        "|---|" + "---|" * (len(SCENARIOS) + 1),
+    ]
+    methods = list(REFERENCE_DRIVERS) + list(TABLE1_METHODS)
+    not_trained = []
+    for m in methods:
+        cells = [_fmt_rate(by_key.get((m, s))) for s in SCENARIOS]
+        seeds = sorted({str(by_key[(m, s)]["seeds"]) for s in SCENARIOS if (m, s) in by_key}) or ["0"]
+        label = TABLE1_METHODS.get(m, m)
+        lines.append(f"| {label} | " + " | ".join(cells) + f" | {'/'.join(seeds)} |")
+        for s in SCENARIOS:
+            if (m, s) not in by_key and m not in REFERENCE_DRIVERS:
+                not_trained.append(f"make train SCEN={s} ALGO={m}")
+    lines += ["", "Collision / timeout rates and mean time to goal are in `results/bench.csv`.", ""]
+    for title, table, scen in (("Table II: graph encoder (ours)", TABLE2_METHODS, ("left_turn", "roundabout_hard")),
+                               ("Table III: fusion (ours)", TABLE3_METHODS, ("left_turn", "roundabout_hard"))):
+        if not any((m, s) in by_key for m in table for s in scen if m != "dgmrl"):
+            lines += [f"## {title}", "", "No ablation runs yet: " + ", ".join(
+                f"`make train SCEN={s} ALGO={m}`" for m in table if m != "dgmrl" for s in scen) + ".", ""]
+            continue
+        lines += [f"## {title}", "", "| variant | " + " | ".join(scen) + " |", "|---|" + "---|" * len(scen)]
+        for m, label in table.items():
+            lines.append(f"| {label} | " + " | ".join(_fmt_rate(by_key.get((m, s))) for s in scen) + " |")
+        lines.append("")
+    lines += ["## The paper's figures (SMARTS simulator, not ours)", "",
+              "Printed in the DGMRL paper, Tables I-III, over 200 test episodes on SMARTS scenarios. "
+              "For comparison only.", ""]
+    for name in ("paper_table1.csv", "paper_table2_graph_encoder.csv", "paper_table3_fusion.csv"):
+        table = _read_paper_table(name)
+        if not table:
+            continue
+        cols = list(table[0])
+        lines += ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
+        for row in table:
+            lines.append("| " + " | ".join(row[c] for c in cols) + " |")
+        lines.append("")
+    if not_trained:
+        lines += ["## Not trained yet", "", "Train them with:", ""] + [f"    {c}" for c in not_trained] + [""]
+    return "\n".join(lines)
+
+
+def write_results(rows: list[dict], out_dir: Path, episodes: int) -> tuple[Path, Path]:
+    from dgmrl_sumo.train import atomic_write_text
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    buf = io.StringIO()
+    writer = csv.DictWriter(buf, fieldnames=BENCH_COLUMNS)
+    writer.writeheader()
+    for r in rows:
+        writer.writerow({k: (round(v, 4) if isinstance(v, float) and not math.isnan(v) else
+                             ("" if isinstance(v, float) else v)) for k, v in r.items()})
+    csv_path, md_path = out_dir / "bench.csv", out_dir / "bench.md"
+    atomic_write_text(csv_path, buf.getvalue())
+    atomic_write_text(md_path, format_markdown(rows, episodes))
+    return csv_path, md_path
+
+
+def run_bench(episodes: int = 200, workers: int = 2, roots: list[Path] | None = None,
+              out_dir: Path | None = None, progress: bool = True, with_reference: bool = True) -> list[dict]:
+    """Evaluate every run found plus the reference drivers; write results/bench.{csv,md}."""
+    from dgmrl_sumo.errors import UserInputError
+
+    if episodes < 1:
+        raise UserInputError(f"--episodes: must be >= 1, got {episodes}")
+    roots = roots or [PROJECT_ROOT / "runs", PROJECT_ROOT / "checkpoints"]
+    out_dir = out_dir or PROJECT_ROOT / "results"
+    rows = reference_rows(episodes, workers, progress) if with_reference else []
+    groups: dict[tuple[str, str], list[list[EpisodeResult]]] = {}
+    for ref in find_runs(roots):
+        results, _ = evaluate_run(ref.path, episodes=episodes, workers=workers, progress=progress)
+        groups.setdefault((ref.method, ref.scenario), []).append(results)
+    rows += [aggregate(m, s, per_seed) for (m, s), per_seed in sorted(groups.items())]
+    csv_path, md_path = write_results(rows, out_dir, episodes)
+    if progress:
+        print(f"wrote {display(csv_path)} and {display(md_path)}")
+    return rows
+
+
+def main_bench(args) -> int:
+    roots = [Path(r) for r in args.runs] if args.runs else None
+    run_bench(episodes=args.episodes, workers=args.workers, roots=roots,
+              out_dir=Path(args.out) if args.out else None, progress=not args.quiet,
+              with_reference=not args.no_reference)
+    md = (Path(args.out) if args.out else PROJECT_ROOT / "results") / "bench.md"
+    print(md.read_text())
+    return 0

@@ -1,0 +1,109 @@
+"""Throughput benchmarks: `bench-train` and `make perf` (which also runs `bench-env`)."""
+from __future__ import annotations
+
+import contextlib
+import json
+import tempfile
+import time
+from pathlib import Path
+
+from dgmrl_sumo.errors import UserInputError
+
+
+@contextlib.contextmanager
+def _timed_updates(cls, stats: dict):
+    """Count and time every call of cls.update while the block runs."""
+    original = cls.update
+
+    def update(self, *args, **kwargs):
+        t = time.perf_counter()
+        stats.setdefault("first_update_at", t)
+        try:
+            return original(self, *args, **kwargs)
+        finally:
+            stats["update_s"] = stats.get("update_s", 0.0) + time.perf_counter() - t
+            stats["updates"] = stats.get("updates", 0) + 1
+
+    cls.update = update
+    try:
+        yield stats
+    finally:
+        cls.update = original
+
+
+def _untrained_prior(config: dict, run_dir: Path) -> None:
+    """Place a randomly initialised prior in the run folder: same compute as a fitted one, no demos."""
+    from dgmrl_sumo.agents.prior import ExpertPrior
+    from dgmrl_sumo.envs.driving_env import DrivingEnv
+    from dgmrl_sumo.models import EncoderConfig
+    from dgmrl_sumo.pipeline import prior_config
+
+    env = DrivingEnv(config["scenario"], n_nodes=config["env"]["n_nodes"])
+    prior = ExpertPrior(env.observation_space, 2, EncoderConfig.from_dict(config["encoder"]), prior_config(config))
+    run_dir.mkdir(parents=True, exist_ok=True)
+    prior.save(run_dir / "prior.pt")
+
+
+def bench_train(scenario: str, algo: str = "dgmrl", steps: int = 300, device: str = "cpu", n_envs: int | None = None,
+                warmup: int = 64, overrides: dict | None = None) -> dict:
+    """End-to-end env steps/s of training (default update schedule) after a short warm-up."""
+    from dgmrl_sumo.agents.sac_kl import SACKL
+    from dgmrl_sumo.config import load_config, merge
+    from dgmrl_sumo.train import Trainer, resolve_device
+
+    if steps < 1:
+        raise UserInputError(f"--steps: must be >= 1, got {steps}")
+    config = load_config(algo, {"scenario": scenario, "device": device})
+    if config["family"] != "sac_kl":
+        raise UserInputError(f"bench-train: --algo {algo} is of family {config['family']}; only sac_kl methods are timed here")
+    config = merge(config, {"sac": {"warmup_steps": warmup}, "log": {"checkpoint_every": 10**9},
+                            "total_steps": warmup + steps, **({"n_envs": n_envs} if n_envs else {})}, "bench-train")
+    if overrides:
+        config = merge(config, overrides, "--set")
+    with tempfile.TemporaryDirectory(prefix="dgmrl_bench_") as tmp:
+        run_dir = Path(tmp) / "run"
+        if config["sac"]["use_prior"]:
+            _untrained_prior(config, run_dir)
+        trainer = Trainer(config, run_dir, progress=False)
+        with _timed_updates(SACKL, {}) as stats:
+            trainer.run()
+            end = time.perf_counter()
+    if "first_update_at" not in stats:
+        raise RuntimeError("bench-train: no update ran (steps too few?)")
+    learn_steps = steps
+    return {
+        "scenario": scenario, "algo": algo, "device": resolve_device(device), "n_envs": config["n_envs"],
+        "batch_size": config["sac"]["batch_size"], "steps": learn_steps,
+        "env_steps_per_s": round(learn_steps / (end - stats["first_update_at"]), 2),
+        "updates_per_s": round(stats["updates"] / stats["update_s"], 2),
+    }
+
+
+def perf(scenario_env: str = "roundabout_medium", scenario_train: str = "left_turn", env_steps: int = 3000,
+         train_steps: int = 300) -> dict:
+    """`make perf`: bench-env (1 and 2 workers) and bench-train for DGMRL, as one JSON object."""
+    import torch
+
+    from dgmrl_sumo.envs.bench import bench_env
+
+    torch.set_num_threads(2)
+    result = {"bench_env": bench_env(scenario_env, steps=env_steps, workers=2),
+              "bench_train": bench_train(scenario_train, "dgmrl", steps=train_steps)}
+    return result
+
+
+def main_bench_train(args) -> int:
+    import torch
+
+    from dgmrl_sumo.config import parse_set
+
+    torch.set_num_threads(2)
+    result = bench_train(args.scenario, args.algo, steps=args.steps, device=args.device, n_envs=args.n_envs,
+                         overrides=parse_set(args.set or []))
+    print(json.dumps(result))
+    return 0
+
+
+def main_perf(args) -> int:
+    print(json.dumps(perf(env_steps=args.env_steps, train_steps=args.train_steps)))
+    return 0

@@ -1,0 +1,90 @@
+"""Every method trains a few hundred steps on SUMO with tiny networks, writes its run folder, and a
+policy loaded from its checkpoint acts exactly as the trained agent did."""
+
+import argparse
+
+import numpy as np
+import pytest
+
+from dgmrl_sumo import pipeline
+from dgmrl_sumo.agents.common import load_checkpoint
+from dgmrl_sumo.agents.perf import random_obs
+from dgmrl_sumo.agents.policy import load_policy
+from dgmrl_sumo.config import available_algos
+from dgmrl_sumo.train import LOG_COLUMNS, Trainer, config_from_args
+
+ALGOS = ["dgmrl", "eprl", "sac_lstm", "ppo", "gail", "dgmrl_gcn", "dgmrl_gcn_gru", "dgmrl_concat"]
+STEPS = 200
+TINY = ["encoder.cnn_channels=[4,8,8,8]", "encoder.image_dim=16", "encoder.graph_hidden=8",
+        "encoder.attention_heads=2", "encoder.lstm_hidden=8", "torch_threads=1", "n_envs=1",
+        "log.checkpoint_every=100",
+        "sac.warmup_steps=150", "sac.batch_size=8", "sac.hidden=[32,32]", "sac.buffer_size=1000",
+        "prior.members=2", "prior.epochs=1", "prior.demo_episodes=2", "prior.hidden=[16]",
+        "ppo.rollout_steps=64", "ppo.minibatch_size=32", "ppo.epochs=2", "ppo.hidden=[16]",
+        "gail.demo_episodes=2", "gail.minibatch_size=32", "gail.disc_epochs=1", "gail.hidden=[16]"]
+ENCODERS = {"dgmrl": ("both", "stc_dgnn", "attention"), "eprl": ("image",), "sac_lstm": ("kinematic",),
+            "ppo": ("image",), "gail": ("image",), "dgmrl_gcn": ("both", "gcn", "attention"),
+            "dgmrl_gcn_gru": ("both", "gcn_gru", "attention"), "dgmrl_concat": ("both", "stc_dgnn", "concat")}
+
+
+@pytest.fixture(scope="module")
+def data_dir(tmp_path_factory):
+    return tmp_path_factory.mktemp("data")
+
+
+@pytest.fixture
+def tmp_data(data_dir, monkeypatch):
+    """Demonstrations and priors go to a temporary data/ folder, not the repository's."""
+    monkeypatch.setattr(pipeline, "DATA_DIR", data_dir)
+    return data_dir
+
+
+def train_args(algo, out, steps, resume=False, extra=()):
+    return argparse.Namespace(scenario="left_turn", algo=algo, seed=0, steps=steps, out=str(out), resume=resume,
+                              device="cpu", config=None, set=TINY + list(extra), quiet=True)
+
+
+def run_trainer(algo, out, steps, resume=False):
+    """What main_train does, keeping the trainer (and its agent) for inspection."""
+    from dgmrl_sumo.agents.ppo_trainer import PPOTrainer
+
+    config, run_dir = config_from_args(train_args(algo, out, steps, resume))
+    cls = PPOTrainer if config["family"] == "ppo" else Trainer
+    trainer = cls(config, run_dir, resume=resume, progress=False)
+    return trainer, trainer.run()
+
+
+def test_the_eight_methods_exist():
+    assert set(ALGOS) <= set(available_algos())
+
+
+@pytest.mark.parametrize("algo", ALGOS)
+def test_method_trains_and_its_checkpoint_acts_the_same(algo, tmp_path, tmp_data):
+    run = tmp_path / "run"
+    trainer, result = run_trainer(algo, run, STEPS)
+    assert result["steps"] == STEPS and result["run_dir"] == str(run)
+    config = trainer.config
+    assert config["method"] == algo
+    enc = ENCODERS[algo]
+    assert (config["encoder"]["modalities"], config["encoder"]["graph_encoder"], config["encoder"]["fusion"])[
+        :len(enc)] == enc
+    header = (run / "training_log.csv").read_text().splitlines()[0]
+    assert header.split(",") == LOG_COLUMNS
+    assert (run / "config.yaml").is_file() and any((run / "tb").iterdir())
+    ck = load_checkpoint(run / "checkpoints" / "last.pt")
+    assert ck["step"] == STEPS and ck["config"]["method"] == algo
+    if config["family"] == "ppo":
+        assert trainer.agent.n_updates == STEPS // 64  # a full rollout of 64 steps per update
+        assert ck["rollout"]["pos"] == STEPS % 64  # the rollout in progress is saved for resuming
+        assert config["env"]["speed_bonus"] == 0.01
+        assert ("discriminator" in ck) == (algo == "gail") and (run / "demos_expert.npz").is_file() == (algo == "gail")
+    else:
+        assert trainer.agent.n_updates == STEPS - 150  # one update per step after the warm-up
+        assert (run / "prior.pt").is_file() == config["sac"]["use_prior"]
+        assert config["sac"]["use_prior"] == (algo != "sac_lstm")
+    obs = random_obs(trainer.venv.single_observation_space, 4, np.random.default_rng(0))
+    expected = trainer.agent.act(obs, deterministic=True)
+    policy = load_policy(checkpoint=run / "checkpoints" / "last.pt")
+    np.testing.assert_array_equal(policy.act(obs), expected)
+    best_or_last = load_policy(run=run).act(obs)
+    assert best_or_last.shape == (4, 2) and np.abs(best_or_last).max() <= 1

@@ -1,0 +1,77 @@
+"""Resume is exact: N steps uninterrupted == N/2 steps, then --resume to N (CPU, fixed seed).
+
+Run B stops in the middle of an episode (and, for PPO, of a rollout), so the resumed run has to
+rebuild the env by replaying that episode's seed and actions, and carry on with the restored
+networks, optimisers, replay buffer / rollout, counters and every RNG."""
+
+import argparse
+
+import numpy as np
+import pytest
+import torch
+
+from dgmrl_sumo import pipeline
+from dgmrl_sumo.agents.common import load_checkpoint
+from dgmrl_sumo.train import main_train
+
+TINY = ["encoder.cnn_channels=[4,8,8,8]", "encoder.image_dim=16", "encoder.graph_hidden=8",
+        "encoder.attention_heads=2", "torch_threads=1", "n_envs=1", "log.checkpoint_every=100",
+        "sac.warmup_steps=60", "sac.batch_size=8", "sac.hidden=[32,32]", "sac.buffer_size=1000",
+        "prior.members=2", "prior.epochs=1", "prior.demo_episodes=2", "prior.hidden=[16]",
+        "ppo.rollout_steps=64", "ppo.minibatch_size=32", "ppo.epochs=2", "ppo.hidden=[16]"]
+N = {"dgmrl": 240, "ppo": 400}
+
+
+def args(algo, out, steps, resume=False):
+    return argparse.Namespace(scenario="left_turn", algo=algo, seed=0, steps=steps, out=str(out), resume=resume,
+                              device="cpu", config=None, set=list(TINY), quiet=True)
+
+
+def log_without_wall_time(path):
+    lines = path.read_text().splitlines()
+    wall = lines[0].split(",").index("wall_s")
+    return [[c for j, c in enumerate(line.split(",")) if j != wall] for line in lines]
+
+
+def assert_same_tensors(a, b, where=""):
+    if isinstance(a, torch.Tensor):
+        assert torch.equal(a, b), where
+    elif isinstance(a, dict):
+        assert a.keys() == b.keys(), where
+        for k in a:
+            assert_same_tensors(a[k], b[k], f"{where}.{k}")
+    elif isinstance(a, (list, tuple)):
+        assert len(a) == len(b), where
+        for i, (x, y) in enumerate(zip(a, b)):
+            assert_same_tensors(x, y, f"{where}[{i}]")
+    elif isinstance(a, np.ndarray):
+        np.testing.assert_array_equal(a, b, err_msg=where)
+    else:
+        assert a == b, where
+
+
+@pytest.mark.parametrize("algo", ["dgmrl", "ppo"])
+def test_resumed_run_equals_uninterrupted_run(algo, tmp_path, monkeypatch):
+    monkeypatch.setattr(pipeline, "DATA_DIR", tmp_path / "data")
+    n = N[algo]
+    a, b = tmp_path / "A", tmp_path / "B"
+    assert main_train(args(algo, a, n)) == 0
+    assert main_train(args(algo, b, n // 2)) == 0
+    half = load_checkpoint(b / "checkpoints" / "last.pt")
+    assert half["step"] == n // 2
+    assert len(half["ep_actions"][0]) > 0  # stopped mid-episode: resuming replays it
+    if algo == "ppo":
+        assert half["rollout"]["pos"] == (n // 2) % 64 > 0  # and mid-rollout
+    assert main_train(args(algo, b, n, resume=True)) == 0
+
+    ca, cb = (load_checkpoint(p / "checkpoints" / "last.pt") for p in (a, b))
+    assert cb["step"] == ca["step"] == n and cb["episodes"] == ca["episodes"] > 1
+    assert_same_tensors(ca["agent"], cb["agent"], "agent")  # networks, optimisers, act() RNG
+    for key in ("rng", "torch_rng", "numpy_global_rng", "ep_return", "ep_length", "ep_seed", "ep_actions",
+                "best_score", "recent"):
+        assert_same_tensors(ca[key], cb[key], key)
+    if algo == "dgmrl":
+        assert_same_tensors(ca["buffer"], cb["buffer"], "buffer")
+    else:
+        assert_same_tensors(ca["rollout"], cb["rollout"], "rollout")
+    assert log_without_wall_time(a / "training_log.csv") == log_without_wall_time(b / "training_log.csv")

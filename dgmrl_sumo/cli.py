@@ -64,6 +64,12 @@ def _cmd_demos(args) -> int:
     from dgmrl_sumo.pipeline import demos_path
 
     out = args.out or demos_path(args.scenario)
+    if args.driver == "human":
+        from dgmrl_sumo.expert.human import record_human_demos
+
+        info = record_human_demos(args.scenario, args.episodes, out, seed=args.seed)
+        print(f"wrote {display(out)}: {info['episodes']} successful human episodes")
+        return 0
     info = record_demos(args.scenario, args.episodes, out, seed=args.seed, driver=args.driver,
                         progress=not args.quiet)
     print(f"wrote {display(out)}: {info['episodes']} successful episodes of {info['attempts']} tried, "
@@ -152,7 +158,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--scenario", default="left_turn")
     p.add_argument("--episodes", type=int, default=40)
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--driver", default="expert")
+    p.add_argument("--driver", default="expert", help="expert (SUMO's driver) or human (keyboard, needs pygame)")
     p.add_argument("--out", default=None, help="default data/<scenario>/demos_expert.npz")
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=_cmd_demos)

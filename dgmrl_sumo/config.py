@@ -80,6 +80,11 @@ def parse_set(items: list[str]) -> dict:
             value = yaml.safe_load(raw)
         except yaml.YAMLError:
             value = raw
+        if isinstance(value, str):
+            try:  # YAML 1.1 reads "3e-4" as a string; users mean the number
+                value = float(value)
+            except ValueError:
+                pass
         node = result
         parts = key.strip().split(".")
         if not all(parts):

@@ -263,7 +263,7 @@ def test_bench_env_reports_rates():
 
     result = bench_env("left_turn", steps=60, workers=1, seed=0)
     assert result["steps"] == 60 and result["steps_per_s"] > 0 and result["sumo_steps_per_s"] > 0
-    assert result["env_over_sumo"] == pytest.approx(result["steps_per_s"] / result["sumo_steps_per_s"], rel=0.01)
+    assert result["env_over_sumo"] == pytest.approx(result["steps_per_s"] / result["sumo_steps_per_s"], abs=1e-3)
     assert "load_1min" in result and "vector_speedup" not in result
     with pytest.raises(UserInputError, match="--steps"):
         bench_env("left_turn", steps=0)

@@ -127,7 +127,6 @@ def test_bev_and_graph_of_a_vehicle_placed_8m_ahead():
 
 # --------------------------------------------------------------------------------- collisions
 
-@pytest.mark.slow
 def test_ego_driving_into_crossing_traffic_collides():
     env = DrivingEnv("left_turn", density="high")
     for seed in range(20):

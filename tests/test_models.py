@@ -56,9 +56,15 @@ def make_obs(batch=3, n=N, n_real=(6, 4, 1), seed=0):
 
 
 def encoder_for(variant, n_nodes=N, seed=0):
+    """An encoder whose parameters are moved off their initial values (e.g. LayerNorm bias != 0),
+    like a trained one."""
     torch.manual_seed(seed)
     m, g, f = variant
-    return build_encoder(EncoderConfig(modalities=m, graph_encoder=g, fusion=f), F, n_nodes).eval()
+    enc = build_encoder(EncoderConfig(modalities=m, graph_encoder=g, fusion=f), F, n_nodes).eval()
+    with torch.no_grad():
+        for p in enc.parameters():
+            p.add_(torch.randn_like(p) * 0.05)
+    return enc
 
 
 def pad_with_garbage(obs, extra, seed=1):

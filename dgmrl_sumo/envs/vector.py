@@ -13,9 +13,11 @@ share of the two CPU cores small.
 from __future__ import annotations
 
 import multiprocessing as mp
+import os
 import pickle
 import select
 import sys
+import time
 import traceback
 from typing import Any
 
@@ -23,6 +25,10 @@ import gymnasium as gym
 import numpy as np
 
 _POLL_MS = 500
+# After answering, a worker polls for the next command this long before it blocks: on this kind of
+# machine (2 vCPUs) a process that sleeps between 0.3 ms steps comes back with cold caches and runs
+# each step ~1.5x slower; spinning (yielding the CPU to anything runnable) avoids most of that.
+DEFAULT_SPIN_US = 1000.0
 
 
 def _dumps(msg) -> bytes:
@@ -36,7 +42,18 @@ def _shared_views(buffers: dict, space: gym.spaces.Dict, n_envs: int) -> dict[st
             for k in space.spaces}
 
 
-def _worker(conn, env_kwargs: dict, buffers: dict, index: int, n_envs: int) -> None:
+def _wait_for_command(poller, spin_s: float) -> None:
+    """Spin (yielding) for up to spin_s seconds until the pipe has data; the caller then blocks."""
+    if spin_s <= 0 or poller.poll(0):
+        return
+    deadline = time.perf_counter() + spin_s
+    while time.perf_counter() < deadline:
+        os.sched_yield()
+        if poller.poll(0):
+            return
+
+
+def _worker(conn, env_kwargs: dict, buffers: dict, index: int, n_envs: int, spin_s: float = 0.0) -> None:
     if "torch" in sys.modules:  # only when the start method copied it in: the env itself uses numpy
         sys.modules["torch"].set_num_threads(1)
     from dgmrl_sumo.envs.driving_env import DrivingEnv
@@ -53,7 +70,10 @@ def _worker(conn, env_kwargs: dict, buffers: dict, index: int, n_envs: int) -> N
         def send(msg) -> None:
             conn.send_bytes(_dumps(msg))
 
+        poller = select.poll()
+        poller.register(conn.fileno(), select.POLLIN)
         while True:
+            _wait_for_command(poller, spin_s)
             cmd, arg = pickle.loads(conn.recv_bytes())
             if cmd == "reset":
                 obs, info = env.reset(seed=arg)
@@ -102,9 +122,14 @@ class WorkerDied(Exception):
 
 
 class SumoVectorEnv(gym.vector.VectorEnv):
-    """`n_envs` DrivingEnv copies in worker processes (forkserver), restarted when they die."""
+    """`n_envs` DrivingEnv copies in worker processes (forkserver), restarted when they die.
 
-    def __init__(self, env_kwargs: dict, n_envs: int, context: str = "forkserver") -> None:
+    `spin_us`: how long an idle worker polls for its next command before it blocks (0: block at
+    once); by default DEFAULT_SPIN_US when every worker can have a CPU of its own, else 0.
+    """
+
+    def __init__(self, env_kwargs: dict, n_envs: int, context: str = "forkserver",
+                 spin_us: float | None = None) -> None:
         from dgmrl_sumo.envs.driving_env import DrivingEnv
 
         if int(n_envs) < 1:
@@ -117,6 +142,9 @@ class SumoVectorEnv(gym.vector.VectorEnv):
         self.num_envs = int(n_envs)
         self.metadata = {"autoreset_mode": "same-step"}
         self.env_kwargs = dict(env_kwargs)
+        if spin_us is None:
+            spin_us = DEFAULT_SPIN_US if self.num_envs <= (os.cpu_count() or 1) else 0.0
+        self._spin_s = max(0.0, float(spin_us)) * 1e-6
         self._ctx = mp.get_context(context)
         space = self.single_observation_space
         # one shared block per observation key, (n_envs, *shape): workers write, the parent copies out
@@ -126,7 +154,7 @@ class SumoVectorEnv(gym.vector.VectorEnv):
         self._procs: list[Any] = [None] * self.num_envs
         self._conns: list[Any] = [None] * self.num_envs
         self._pollers: list[Any] = [None] * self.num_envs
-        self._last_obs: list[dict | None] = [None] * self.num_envs
+        self._last_batch: dict[str, np.ndarray] | None = None
         self._alive = [True] * self.num_envs
         self.restarts = [0] * self.num_envs
         self._base_seed = 0
@@ -136,7 +164,7 @@ class SumoVectorEnv(gym.vector.VectorEnv):
     # --- workers ----------------------------------------------------------------------------------
     def _start(self, i: int) -> None:
         parent, child = self._ctx.Pipe()
-        proc = self._ctx.Process(target=_worker, args=(child, self.env_kwargs, self._buffers, i, self.num_envs),
+        proc = self._ctx.Process(target=_worker, args=(child, self.env_kwargs, self._buffers, i, self.num_envs, self._spin_s),
                                  daemon=True)
         proc.start()
         child.close()
@@ -180,10 +208,13 @@ class SumoVectorEnv(gym.vector.VectorEnv):
         return self._recv(i)
 
     def _collect_obs(self) -> dict[str, np.ndarray]:
-        """A copy of the batch in shared memory; also kept per env for workers that die later."""
+        """A copy of the batch in shared memory (kept: the last observation of a worker that dies)."""
         obs = {k: v.copy() for k, v in self._views.items()}
-        self._last_obs = [{k: v[i] for k, v in obs.items()} for i in range(self.num_envs)]
+        self._last_batch = obs
         return obs
+
+    def _last_obs(self, i: int) -> dict[str, np.ndarray] | None:
+        return None if self._last_batch is None else {k: v[i] for k, v in self._last_batch.items()}
 
     # --- gymnasium API --------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
@@ -245,7 +276,7 @@ class SumoVectorEnv(gym.vector.VectorEnv):
                 reset_info = self._restart_and_reset(i)
                 r, te, tr = 0.0, False, True
                 restarted[i] = True
-                info = {"final_obs": self._last_obs[i], "worker_restarted": True, "is_success": False,
+                info = {"final_obs": self._last_obs(i), "worker_restarted": True, "is_success": False,
                         "collision": False, "timeout": False, "reset_info": reset_info}
             rewards[i], terms[i], truncs[i] = r, te, tr
             infos.append(info)

@@ -14,27 +14,18 @@ import yaml
 
 from dgmrl_sumo.errors import UserInputError
 from dgmrl_sumo.paths import EXPERIMENTS_DIR, display
+from dgmrl_sumo.yamlfile import read_yaml
 
 DEFAULTS_FILE = EXPERIMENTS_DIR / "defaults.yaml"
 RESERVED_FILES = {"defaults", "scenarios"}
 
 
 def _load_yaml_mapping(path: Path) -> dict:
-    shown = display(path)
-    if not path.is_file():
-        raise UserInputError(f"{shown}: no such file")
-    try:
-        data = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except UnicodeDecodeError:
-        raise UserInputError(f"{shown}: not a text file") from None
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        line = f"line {mark.line + 1}: " if mark is not None else ""
-        raise UserInputError(f"{shown}: {line}{getattr(exc, 'problem', None) or 'invalid YAML'}") from None
+    data = read_yaml(path)
     if data is None:
         return {}
     if not isinstance(data, dict):
-        raise UserInputError(f"{shown}: must be a mapping of config keys")
+        raise UserInputError(f"{display(path)}: must be a mapping of config keys")
     return data
 
 

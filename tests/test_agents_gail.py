@@ -4,7 +4,6 @@ import copy
 
 import numpy as np
 import pytest
-import torch
 
 from dgmrl_sumo.agents.gail import GAILConfig, GAILDiscriminator, executed_controls
 from dgmrl_sumo.models import EncoderConfig
@@ -14,12 +13,6 @@ SPACE = {"bev": ((9, HW, HW), np.uint8)}
 ENC = EncoderConfig(modalities="image", cnn_channels=(4, 8), image_dim=8)
 
 
-@pytest.fixture(autouse=True, scope="module")
-def _one_torch_thread():
-    old = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(old)
 
 
 def scenes(n, rng):

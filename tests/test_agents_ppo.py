@@ -6,7 +6,6 @@ import copy
 import gymnasium as gym
 import numpy as np
 import pytest
-import torch
 
 from dgmrl_sumo.agents.common import load_checkpoint
 from dgmrl_sumo.agents.ppo import PPOAgent, PPOConfig, RolloutBuffer, compute_gae, load_ppo_agent
@@ -19,12 +18,6 @@ SPACE = {"bev": ((9, HW, HW), np.uint8), "node_features": ((7, 4, 3), np.float32
 ENC = EncoderConfig(modalities="image", cnn_channels=(4, 8), image_dim=8)
 
 
-@pytest.fixture(autouse=True, scope="module")
-def _one_torch_thread():
-    old = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(old)
 
 
 def random_obs(n, rng):

@@ -19,13 +19,6 @@ SPACE = {
 ENC = EncoderConfig(modalities="graph", graph_encoder="gcn", graph_hidden=16, feature_norm=False)
 
 
-@pytest.fixture(autouse=True, scope="module")
-def _one_torch_thread():
-    """Tiny networks: one thread avoids OpenMP sync costs (8x faster on a busy 2-core box)."""
-    old = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(old)
 
 
 def synthetic(n, rng, lo, hi):

@@ -20,13 +20,6 @@ SPACE = {
 TINY = dict(cnn_channels=(4, 8), image_dim=16, graph_hidden=8, attention_heads=2, lstm_hidden=8)
 
 
-@pytest.fixture(autouse=True, scope="module")
-def _one_torch_thread():
-    """Tiny networks: one thread avoids OpenMP sync costs (8x faster on a busy 2-core box)."""
-    old = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(old)
 
 
 def tiny_enc(**kw):

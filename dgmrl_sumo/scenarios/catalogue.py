@@ -6,10 +6,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import yaml
-
 from dgmrl_sumo.errors import UserInputError
 from dgmrl_sumo.paths import CATALOGUE_PATH, PROJECT_ROOT, display, resolve
+from dgmrl_sumo.yamlfile import read_yaml
 
 DENSITIES = ("low", "medium", "high")
 SPLITS = ("train", "test")
@@ -144,28 +143,10 @@ def parse_entry(name: str, raw: Any, source: str, base: Path = PROJECT_ROOT) -> 
     )
 
 
-def _read_yaml(path: Path) -> Any:
-    shown = display(path)
-    if not path.is_file():
-        raise UserInputError(f"{shown}: no such file")
-    if path.stat().st_size > 10_000_000:
-        raise UserInputError(f"{shown}: file too large for a scenario catalogue")
-    try:
-        text = path.read_text(encoding="utf-8")
-        return yaml.safe_load(text)
-    except UnicodeDecodeError:
-        raise UserInputError(f"{shown}: not a text file") from None
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        line = f"line {mark.line + 1}: " if mark is not None else ""
-        reason = getattr(exc, "problem", None) or "invalid YAML"
-        raise UserInputError(f"{shown}: {line}{reason}") from None
-
-
 def load_catalogue(path: str | Path | None = None, *, check_files: bool = True) -> dict[str, Scenario]:
     """All scenarios of a catalogue file; with check_files, their networks and routes are validated."""
     path = resolve(path) if path is not None else CATALOGUE_PATH
-    raw = _read_yaml(path)
+    raw = read_yaml(path)
     shown = display(path)
     if not isinstance(raw, dict) or not isinstance(raw.get("scenarios"), dict) or set(raw) != {"scenarios"}:
         raise UserInputError(f"{shown}: must hold one top-level key 'scenarios' mapping names to entries")

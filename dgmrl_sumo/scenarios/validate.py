@@ -1268,20 +1268,16 @@ def _validate_yaml(path: str | os.PathLike) -> None:
             _open_checked(path, shown)[0].close()  # cheap checks first (size, binary)
             check(Path(path).resolve())  # the catalogue takes relative paths from the project root
             return
-    import yaml
-
     f, head = _open_checked(path, shown)
     with f:
         data = head + f.read()
+    from dgmrl_sumo.yamlfile import parse_yaml
+
     try:
-        doc = yaml.safe_load(data.decode("utf-8"))
+        text = data.decode("utf-8")
     except UnicodeDecodeError:
         raise UserInputError(f"{shown}: not UTF-8 text") from None
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        line = f"line {mark.line + 1}: " if mark is not None else ""
-        reason = getattr(exc, "problem", None) or "invalid YAML"
-        raise UserInputError(f"{shown}: {line}{reason}") from None
+    doc = parse_yaml(text, shown)
     if not isinstance(doc, dict):
         raise UserInputError(f"{shown}: expected a YAML mapping at the top, got {type(doc).__name__}")
 

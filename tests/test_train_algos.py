@@ -88,3 +88,17 @@ def test_method_trains_and_its_checkpoint_acts_the_same(algo, tmp_path, tmp_data
     np.testing.assert_array_equal(policy.act(obs), expected)
     best_or_last = load_policy(run=run).act(obs)
     assert best_or_last.shape == (4, 2) and np.abs(best_or_last).max() <= 1
+
+
+def test_evaluate_a_trained_run_twice_gives_the_same_eval_csv(tmp_data, tmp_path):
+    """evaluate --run DIR on held-out traffic: same checkpoint and seeds, same eval.csv (any workers)."""
+    from dgmrl_sumo.evaluate import evaluate_run
+
+    run = tmp_path / "run"
+    run_trainer("eprl", run, STEPS)
+    first, _ = evaluate_run(run, episodes=3, workers=1, progress=False, reuse=False)
+    text = (run / "eval.csv").read_text()
+    second, _ = evaluate_run(run, episodes=3, workers=2, progress=False, reuse=False)
+    assert (run / "eval.csv").read_text() == text
+    assert text.splitlines()[0] == "seed,traffic_seed,success,collision,timeout,return,length,time_to_goal_s"
+    assert len(text.splitlines()) == 4 and all(1000 <= r.traffic_seed < 1050 for r in first)

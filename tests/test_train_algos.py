@@ -102,3 +102,17 @@ def test_evaluate_a_trained_run_twice_gives_the_same_eval_csv(tmp_data, tmp_path
     assert (run / "eval.csv").read_text() == text
     assert text.splitlines()[0] == "seed,traffic_seed,success,collision,timeout,return,length,time_to_goal_s"
     assert len(text.splitlines()) == 4 and all(1000 <= r.traffic_seed < 1050 for r in first)
+
+
+def test_exported_run_acts_like_the_original(tmp_data, tmp_path):
+    from dgmrl_sumo.agents.policy import checkpoint_of_run, export_run
+
+    run = tmp_path / "run"
+    run_trainer("dgmrl", run, STEPS)
+    slim = export_run(run, tmp_path / "slim")
+    original, exported = load_policy(run=run), load_policy(run=slim)
+    obs = random_obs(original.agent.spec, 3, np.random.default_rng(0))
+    assert np.array_equal(original.act(obs), exported.act(obs))
+    source = checkpoint_of_run(run)  # best.pt, or last.pt while no best exists yet
+    assert (slim / "checkpoints" / "best.pt").stat().st_size < source.stat().st_size
+    assert (slim / "config.yaml").is_file() and (slim / "prior.pt").is_file()

@@ -100,3 +100,29 @@ def load_policy(run: str | Path | None = None, checkpoint: str | Path | None = N
     agent.load_state_dict(ck["agent"])
     agent.eval()
     return AgentPolicy(agent, config, checkpoint)
+
+
+def export_run(run: str | Path, out: str | Path) -> Path:
+    """Copy a run's config, log, prior and best checkpoint to `out`, without optimiser moments.
+
+    The result is a small run folder that `evaluate`, `bench` and `render --run` accept (it cannot be
+    resumed: the replay buffer and Adam moments are left out).
+    """
+    import shutil
+
+    from dgmrl_sumo.agents.common import atomic_torch_save, load_checkpoint
+
+    run, out = Path(run), Path(out)
+    ck = load_checkpoint(checkpoint_of_run(run))
+    agent_sd = dict(ck["agent"])
+    for key in ("critic_opt", "actor_opt", "alpha_opt"):
+        if isinstance(agent_sd.get(key), dict):
+            agent_sd[key] = {**agent_sd[key], "state": {}}
+    slim = {k: v for k, v in ck.items() if k in ("format", "config", "step", "episodes", "best_score")}
+    slim["agent"] = agent_sd
+    (out / "checkpoints").mkdir(parents=True, exist_ok=True)
+    for name in ("config.yaml", "training_log.csv", "prior.pt"):
+        if (run / name).is_file():
+            shutil.copyfile(run / name, out / name)
+    atomic_torch_save(slim, out / "checkpoints" / "best.pt")
+    return out

@@ -281,6 +281,18 @@ class BaseTrainer:
         if bar is not None:
             bar.update(n)
 
+    def learner_acts_from(self) -> int:
+        """The env step from which actions come from the learner (not random warm-up)."""
+        return 0
+
+    def _window_is_the_learners(self) -> bool:
+        """best.pt is judged only on a full window of episodes driven by the learner from their start."""
+        window = self.recent.maxlen
+        rows = self.log.rows[-window:]
+        start, n = self.learner_acts_from(), self.config["n_envs"]
+        # an episode of `length` steps ended at global step `step`; env steps count all n envs
+        return len(rows) == window and all(r["step"] - r["length"] * n >= start for r in rows)
+
     def _end_episode(self, i: int, info: dict, bar) -> None:
         self.episodes += 1
         success = bool(info.get("is_success", False))
@@ -299,7 +311,7 @@ class BaseTrainer:
         if bar is not None:
             bar.set_postfix(ep=self.episodes, success20=f"{rate:.2f}")
         score = float(np.mean([r for r, _ in self.recent]))
-        if len(self.recent) >= min(5, self.recent.maxlen) and score > self.best_score:
+        if self._window_is_the_learners() and score > self.best_score:
             self.best_score = score
             self.save_checkpoint("best.pt", include_buffer=False)
         self.ep_return[i] = 0.0
@@ -333,6 +345,9 @@ class Trainer(BaseTrainer):
     """One training run of the sac_kl family."""
 
     RESUME_KEY = "buffer"
+
+    def learner_acts_from(self) -> int:
+        return int(self.config["sac"]["warmup_steps"])
 
     def _build(self) -> None:
         from dgmrl_sumo.agents.buffer import ReplayBuffer

@@ -109,10 +109,10 @@ def test_exported_run_acts_like_the_original(tmp_data, tmp_path):
 
     run = tmp_path / "run"
     run_trainer("dgmrl", run, STEPS)
-    slim = export_run(run, tmp_path / "slim")
+    slim = export_run(run, tmp_path / "slim", checkpoint_of_run(run).name)
     original, exported = load_policy(run=run), load_policy(run=slim)
     obs = random_obs(original.agent.spec, 3, np.random.default_rng(0))
     assert np.array_equal(original.act(obs), exported.act(obs))
     source = checkpoint_of_run(run)  # best.pt, or last.pt while no best exists yet
-    assert (slim / "checkpoints" / "best.pt").stat().st_size < source.stat().st_size
+    assert (slim / "checkpoints" / source.name).stat().st_size < source.stat().st_size
     assert (slim / "config.yaml").is_file() and (slim / "prior.pt").is_file()

@@ -102,8 +102,8 @@ def load_policy(run: str | Path | None = None, checkpoint: str | Path | None = N
     return AgentPolicy(agent, config, checkpoint)
 
 
-def export_run(run: str | Path, out: str | Path) -> Path:
-    """Copy a run's config, log, prior and best checkpoint to `out`, without optimiser moments.
+def export_run(run: str | Path, out: str | Path, checkpoint: str = "best.pt") -> Path:
+    """Copy a run's config, log, prior and a checkpoint to `out`, without optimiser moments.
 
     The result is a small run folder that `evaluate`, `bench` and `render --run` accept (it cannot be
     resumed: the replay buffer and Adam moments are left out).
@@ -113,7 +113,10 @@ def export_run(run: str | Path, out: str | Path) -> Path:
     from dgmrl_sumo.agents.common import atomic_torch_save, load_checkpoint
 
     run, out = Path(run), Path(out)
-    ck = load_checkpoint(checkpoint_of_run(run))
+    source = run / "checkpoints" / checkpoint
+    if not source.is_file():
+        raise UserInputError(f"{display(source)}: no such checkpoint")
+    ck = load_checkpoint(source)
     agent_sd = dict(ck["agent"])
     for key in ("critic_opt", "actor_opt", "alpha_opt"):
         if isinstance(agent_sd.get(key), dict):
@@ -124,5 +127,5 @@ def export_run(run: str | Path, out: str | Path) -> Path:
     for name in ("config.yaml", "training_log.csv", "prior.pt"):
         if (run / name).is_file():
             shutil.copyfile(run / name, out / name)
-    atomic_torch_save(slim, out / "checkpoints" / "best.pt")
+    atomic_torch_save(slim, out / "checkpoints" / checkpoint)
     return out

@@ -245,8 +245,3 @@ class SumoSession:
         front = table[:, X:Y + 1].view(np.complex128)[:, 0]
         front -= np.exp(1j * heading) * (table[:, LENGTH] * 0.5)
         return VehicleStates(ids, table)
-
-
-def heading_from_sumo_angle(angle_deg: float) -> float:
-    """SUMO angle (degrees clockwise from north) to radians counter-clockwise from east."""
-    return math.radians(90.0 - angle_deg)

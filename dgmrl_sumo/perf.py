@@ -46,7 +46,14 @@ def _untrained_prior(config: dict, run_dir: Path) -> None:
 
 def bench_train(scenario: str, algo: str = "dgmrl", steps: int = 300, device: str = "cpu", n_envs: int | None = None,
                 warmup: int = 64, overrides: dict | None = None) -> dict:
-    """End-to-end env steps/s of training (default update schedule) after a short warm-up."""
+    """End-to-end env steps/s of training with the method's default update schedule.
+
+    sac_kl family: timed from the first update (after `warmup` random steps) to the end.
+    ppo family (PPO, GAIL): the whole run of `steps` steps including worker start-up, so give it at
+    least one rollout (ppo.rollout_steps, 1024 by default) to include an update.
+    """
+    from dgmrl_sumo.agents.ppo import PPOAgent
+    from dgmrl_sumo.agents.ppo_trainer import PPOTrainer
     from dgmrl_sumo.agents.sac_kl import SACKL
     from dgmrl_sumo.config import load_config, merge
     from dgmrl_sumo.train import Trainer, resolve_device
@@ -54,28 +61,32 @@ def bench_train(scenario: str, algo: str = "dgmrl", steps: int = 300, device: st
     if steps < 1:
         raise UserInputError(f"--steps: must be >= 1, got {steps}")
     config = load_config(algo, {"scenario": scenario, "device": device})
-    if config["family"] != "sac_kl":
-        raise UserInputError(f"bench-train: --algo {algo} is of family {config['family']}; only sac_kl methods are timed here")
-    config = merge(config, {"sac": {"warmup_steps": warmup}, "log": {"checkpoint_every": 10**9},
-                            "total_steps": warmup + steps, **({"n_envs": n_envs} if n_envs else {})}, "bench-train")
+    sac_family = config["family"] == "sac_kl"
+    changes = {"log": {"checkpoint_every": 10**9}, "total_steps": steps + (warmup if sac_family else 0),
+               **({"n_envs": n_envs} if n_envs else {})}
+    if sac_family:
+        changes["sac"] = {"warmup_steps": warmup}
+    config = merge(config, changes, "bench-train")
     if overrides:
         config = merge(config, overrides, "--set")
     with tempfile.TemporaryDirectory(prefix="dgmrl_bench_") as tmp:
         run_dir = Path(tmp) / "run"
-        if config["sac"]["use_prior"]:
+        if sac_family and config["sac"]["use_prior"]:
             _untrained_prior(config, run_dir)
-        trainer = Trainer(config, run_dir, progress=False)
-        with _timed_updates(SACKL, {}) as stats:
+        trainer = (Trainer if sac_family else PPOTrainer)(config, run_dir, progress=False)
+        with _timed_updates(SACKL if sac_family else PPOAgent, {}) as stats:
+            start = time.perf_counter()
             trainer.run()
             end = time.perf_counter()
     if "first_update_at" not in stats:
-        raise RuntimeError("bench-train: no update ran (steps too few?)")
-    learn_steps = steps
+        raise UserInputError(f"bench-train: no update ran in {steps} steps (a PPO rollout is "
+                             f"{config['ppo']['rollout_steps']} steps per env)")
+    timed_from = stats["first_update_at"] if sac_family else start
     return {
         "scenario": scenario, "algo": algo, "device": resolve_device(device), "n_envs": config["n_envs"],
-        "batch_size": config["sac"]["batch_size"], "steps": learn_steps,
-        "env_steps_per_s": round(learn_steps / (end - stats["first_update_at"]), 2),
-        "updates_per_s": round(stats["updates"] / stats["update_s"], 2),
+        "steps": steps, "env_steps_per_s": round(steps / (end - timed_from), 2),
+        "updates_per_s": round(stats["updates"] / stats["update_s"], 3),
+        "timed": "from the first update" if sac_family else "whole run incl. start-up",
     }
 
 

@@ -150,7 +150,7 @@ def format_markdown(rows: list[dict], episodes: int) -> str:
 
 
 def write_results(rows: list[dict], out_dir: Path, episodes: int) -> tuple[Path, Path]:
-    from dgmrl_sumo.train import atomic_write_text
+    from dgmrl_sumo.files import atomic_write_text
 
     out_dir.mkdir(parents=True, exist_ok=True)
     buf = io.StringIO()

@@ -27,7 +27,7 @@ def wilson_interval(successes: int, n: int, z: float = 1.959963984540054) -> tup
 
 
 def write_eval_csv(path: Path, results: list[EpisodeResult]) -> None:
-    from dgmrl_sumo.train import atomic_write_text
+    from dgmrl_sumo.files import atomic_write_text
 
     buf = io.StringIO()
     writer = csv.DictWriter(buf, fieldnames=EVAL_COLUMNS)
@@ -94,7 +94,7 @@ def evaluate_run(run: Path, episodes: int = 200, workers: int = 2, seed: int = 0
     results = list(tqdm(iter_episodes(scenario, spec, seeds, workers=workers, env_kwargs={"split": "test"}),
                         total=episodes, desc=f"evaluate {display(run)}", disable=not progress, unit="ep"))
     write_eval_csv(eval_csv, results)
-    from dgmrl_sumo.train import atomic_write_text
+    from dgmrl_sumo.files import atomic_write_text
 
     atomic_write_text(meta_file, json.dumps(meta))
     return results, config

@@ -5,6 +5,7 @@ from pathlib import Path
 
 import numpy as np
 
+from dgmrl_sumo.files import atomic_file
 from dgmrl_sumo.paths import PROJECT_ROOT, display
 
 GRID_POINTS = 200
@@ -66,9 +67,8 @@ def plot_curves(roots: list[Path] | None = None, out_dir: Path | None = None) ->
         ax.legend(loc="lower right", fontsize=8)
         fig.tight_layout()
         path = out_dir / f"curves_{scenario}.png"
-        tmp = path.with_name(f".{path.name}.tmp.png")
-        fig.savefig(tmp)
+        with atomic_file(path) as fh:
+            fig.savefig(fh, format="png")
         plt.close(fig)
-        tmp.replace(path)
         written.append(path)
     return written

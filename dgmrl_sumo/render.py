@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from dgmrl_sumo.errors import UserInputError
+from dgmrl_sumo.files import atomic_file
 from dgmrl_sumo.paths import display
 
 FRAME_MS = 100  # one 0.1 s simulation step per frame: real time
@@ -48,13 +49,9 @@ def write_gif(frames: list[np.ndarray], out: str | os.PathLike, frame_ms: int = 
     images = [Image.fromarray(f, "RGB") for f in frames]
     palette = images[0].quantize(colors=64, method=Image.Quantize.MEDIANCUT)
     paletted = [im.quantize(palette=palette, dither=Image.Dither.NONE) for im in images]
-    tmp = out.with_name(f".{out.name}.tmp")
-    try:
-        paletted[0].save(tmp, format="GIF", save_all=True, append_images=paletted[1:], duration=frame_ms,
+    with atomic_file(out) as fh:
+        paletted[0].save(fh, format="GIF", save_all=True, append_images=paletted[1:], duration=frame_ms,
                          loop=0, optimize=False)
-        os.replace(tmp, out)
-    finally:
-        tmp.unlink(missing_ok=True)
     return out
 
 

@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import csv
 import io
-import os
 import random
 import shutil
 import time
@@ -30,6 +29,7 @@ import torch
 
 from dgmrl_sumo.config import dump_config, load_config, parse_set
 from dgmrl_sumo.errors import UserInputError
+from dgmrl_sumo.files import atomic_write_text
 from dgmrl_sumo.paths import PROJECT_ROOT, display
 
 LOG_COLUMNS = ["step", "episode", "return", "success", "success_rate_20", "length", "wall_s", "collision"]
@@ -51,12 +51,6 @@ def seed_everything(seed: int) -> None:
     random.seed(seed)
     np.random.seed(seed % 2**32)
     torch.manual_seed(seed)
-
-
-def atomic_write_text(path: Path, text: str) -> None:
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(text, encoding="utf-8")
-    os.replace(tmp, path)
 
 
 def default_run_dir(config: dict) -> Path:

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import os
-import tempfile
 from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any
@@ -14,6 +13,7 @@ from torch import nn
 
 from dgmrl_sumo.agents.buffer import space_spec
 from dgmrl_sumo.errors import UserInputError
+from dgmrl_sumo.files import atomic_file
 
 DEFAULT_N_NODES, DEFAULT_NODE_FEATURES = 10, 8
 
@@ -71,20 +71,9 @@ def obs_to_tensors(obs: Mapping[str, Any], keys: Iterable[str],
 
 
 def atomic_torch_save(obj: Any, path: str | os.PathLike) -> None:
-    """torch.save to a temporary file in the same folder, then os.replace (never half-written)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            torch.save(obj, f)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    """torch.save, written atomically (never half-written)."""
+    with atomic_file(path) as f:
+        torch.save(obj, f)
 
 
 def _numpy_safe_globals() -> list:

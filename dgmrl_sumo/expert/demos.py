@@ -7,12 +7,12 @@ whole observations, and `np.savez_compressed` shrinks the mostly-empty images fu
 """
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import numpy as np
 
 from dgmrl_sumo.errors import UserInputError
+from dgmrl_sumo.files import atomic_file
 from dgmrl_sumo.paths import display
 
 BEV_CHANNELS_PER_FRAME = 3
@@ -46,10 +46,8 @@ def save_demos(path: Path, episodes: list[dict[str, list]], meta: dict) -> None:
     arrays["format_version"] = np.array(FORMAT_VERSION)
     for k, v in meta.items():
         arrays[f"meta_{k}"] = np.array(v)
-    tmp = path.with_name(f".{path.name}.tmp")
-    with open(tmp, "wb") as fh:
+    with atomic_file(path) as fh:
         np.savez_compressed(fh, **arrays)
-    os.replace(tmp, path)
 
 
 def load_demos(path: Path, bev_frames: int = 3, graph_steps: int = 7) -> dict[str, np.ndarray]:

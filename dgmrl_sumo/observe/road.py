@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import hashlib
 import os
-import tempfile
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -20,6 +19,7 @@ import numpy as np
 from PIL import Image, ImageDraw
 
 from dgmrl_sumo.errors import UserInputError
+from dgmrl_sumo.files import atomic_file
 
 _FORMAT_VERSION = 1
 _DEFAULT_LANE_WIDTH = 3.2  # SUMO's default when a lane has no width attribute
@@ -284,17 +284,9 @@ def _save_cached(path: Path, layer: RoadLayer) -> None:
         lens = [len(j) for j in layer.junctions]
         offs = np.concatenate([[0], np.cumsum(lens)]).astype(np.int64)
         jpts = np.concatenate(layer.junctions, axis=0) if layer.junctions else np.empty((0, 2))
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".tmp_road_", suffix=".npz")
-        try:
-            with os.fdopen(fd, "wb") as f:
-                np.savez(f, mask=layer.mask, x_min=layer.x_min, y_max=layer.y_max,
-                                    m_per_px=layer.m_per_px, quads=layer.quads,
-                                    junction_points=jpts, junction_offsets=offs,
-                                    sha256=np.array(layer.sha256))
-            os.chmod(tmp, 0o644)  # mkstemp makes 0600 files
-            os.replace(tmp, path)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
+        with atomic_file(path) as f:
+            np.savez(f, mask=layer.mask, x_min=layer.x_min, y_max=layer.y_max, m_per_px=layer.m_per_px,
+                     quads=layer.quads, junction_points=jpts, junction_offsets=offs,
+                     sha256=np.array(layer.sha256))
     except OSError:
         pass  # a read-only or full cache dir must not break the env

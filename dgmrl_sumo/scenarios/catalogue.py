@@ -183,7 +183,7 @@ def check_scenario_files(scenario: Scenario, density: str | None = None, where: 
         _CHECKED[net_key] = net_info
     validate.check_route_edges(list(scenario.ego.route), net_info, f"{where}.ego.route")
     goal_edge_info = net_info.edges.get(scenario.goal_edge)
-    if goal_edge_info is not None and scenario.goal_pos > _edge_length(goal_edge_info):
+    if goal_edge_info is not None and scenario.goal_pos > goal_edge_info.length:
         raise UserInputError(f"{where}.goal.pos: {scenario.goal_pos} m is beyond the end of edge {scenario.goal_edge!r}")
     densities = [density] if density else list(scenario.traffic)
     from dgmrl_sumo.paths import EGO_ROUTES
@@ -195,13 +195,6 @@ def check_scenario_files(scenario: Scenario, density: str | None = None, where: 
         if key not in _CHECKED:
             validate.validate_routes(route_file, net_info, scenario.net)
             _CHECKED[key] = True
-
-
-def _edge_length(edge_info: Any) -> float:
-    length = getattr(edge_info, "length", None)
-    if length is None and isinstance(edge_info, tuple):
-        length = edge_info[1]
-    return float(length) if length is not None else float("inf")
 
 
 def validate_catalogue_file(path: str | Path) -> None:

@@ -3,6 +3,9 @@
 Runs are found under runs/ and checkpoints/ as <root>/<scenario>/<method>/<seed folder>/ with a
 config.yaml and checkpoints/best.pt (or last.pt). Per (method, scenario): success rate = mean over
 seeds of each seed's success rate; the 95% Wilson interval is over all pooled test episodes.
+Every method is also compared with constant_speed on the very same test episodes (same seeds, so
+the same traffic): wins, losses and the exact two-sided McNemar p-value, a sharper test of "better
+than constant_speed" than comparing two intervals.
 """
 from __future__ import annotations
 
@@ -69,18 +72,47 @@ def aggregate(method: str, scenario: str, per_seed: list[list[EpisodeResult]]) -
     }
 
 
-def reference_rows(episodes: int, workers: int, progress: bool, scenarios=SCENARIOS) -> list[dict]:
+def mcnemar_exact_p(wins: int, losses: int) -> float:
+    """Two-sided exact McNemar p-value from the discordant pairs (binomial, p = 1/2)."""
+    n, k = wins + losses, min(wins, losses)
+    if n == 0:
+        return 1.0
+    return min(1.0, 2.0 * sum(math.comb(n, j) for j in range(k + 1)) / 2.0**n)
+
+
+@dataclass
+class PairedComparison:
+    method: str
+    scenario: str
+    episodes: int  # pairs compared
+    wins: int  # episodes the method succeeds in and the baseline fails
+    losses: int  # the other way round
+    p_value: float
+
+
+def paired_with_baseline(method: str, scenario: str, per_seed: list[list[EpisodeResult]],
+                         baseline: list[EpisodeResult]) -> PairedComparison:
+    """Pair every episode of every seed with the baseline's episode of the same episode seed."""
+    base = {r.seed: bool(r.success) for r in baseline}
+    pairs = [(bool(r.success), base[r.seed]) for seed in per_seed for r in seed if r.seed in base]
+    wins = sum(a and not b for a, b in pairs)
+    losses = sum(b and not a for a, b in pairs)
+    return PairedComparison(method, scenario, len(pairs), wins, losses, mcnemar_exact_p(wins, losses))
+
+
+def reference_episodes(episodes: int, workers: int, progress: bool,
+                       scenarios=SCENARIOS) -> dict[tuple[str, str], list[EpisodeResult]]:
+    """{(driver, scenario): test episodes 0..episodes-1} of each reference driver."""
     from tqdm import tqdm
 
-    rows = []
+    out = {}
     seeds = list(range(episodes))
     for scenario in scenarios:
         for driver in REFERENCE_DRIVERS:
-            results = list(tqdm(iter_episodes(scenario, driver, seeds, workers=workers, env_kwargs={"split": "test"}),
-                                total=episodes, desc=f"{driver} {scenario}", disable=not progress, unit="ep",
-                                leave=False))
-            rows.append(aggregate(driver, scenario, [results]))
-    return rows
+            out[(driver, scenario)] = list(tqdm(
+                iter_episodes(scenario, driver, seeds, workers=workers, env_kwargs={"split": "test"}),
+                total=episodes, desc=f"{driver} {scenario}", disable=not progress, unit="ep", leave=False))
+    return out
 
 
 def _fmt_rate(row: dict | None) -> str:
@@ -97,8 +129,9 @@ def _read_paper_table(name: str) -> list[dict]:
         return list(csv.DictReader(fh))
 
 
-def format_markdown(rows: list[dict], episodes: int) -> str:
-    """bench.md: our tables (with reference drivers and not-trained rows) and the paper's figures."""
+def format_markdown(rows: list[dict], episodes: int, paired: list[PairedComparison] | None = None) -> str:
+    """bench.md: our tables (with reference drivers and not-trained rows), the paired comparison
+    with constant_speed, and the paper's figures."""
     by_key = {(r["method"], r["scenario"]): r for r in rows}
     lines = [
         "# Benchmark: success rate on held-out test traffic",
@@ -122,6 +155,15 @@ def format_markdown(rows: list[dict], episodes: int) -> str:
             if (m, s) not in by_key and m not in REFERENCE_DRIVERS:
                 not_trained.append(f"make train SCEN={s} ALGO={m}")
     lines += ["", "Collision / timeout rates and mean time to goal are in `results/bench.csv`.", ""]
+    if paired:
+        lines += ["## Paired with constant_speed (same test episodes)", "",
+                  "wins: episodes the method succeeds in and constant_speed fails; losses: the reverse; "
+                  "p: exact two-sided McNemar test on those discordant episodes.", "",
+                  "| method | scenario | episodes | wins | losses | p |", "|---|---|---|---|---|---|"]
+        for c in paired:
+            lines.append(f"| {TABLE1_METHODS.get(c.method, c.method)} | {c.scenario} | {c.episodes} | "
+                         f"{c.wins} | {c.losses} | {c.p_value:.2g} |")
+        lines.append("")
     for title, table, scen in (("Table II: graph encoder (ours)", TABLE2_METHODS, ("left_turn", "roundabout_hard")),
                                ("Table III: fusion (ours)", TABLE3_METHODS, ("left_turn", "roundabout_hard"))):
         if not any((m, s) in by_key for m in table for s in scen if m != "dgmrl"):
@@ -149,7 +191,8 @@ def format_markdown(rows: list[dict], episodes: int) -> str:
     return "\n".join(lines)
 
 
-def write_results(rows: list[dict], out_dir: Path, episodes: int) -> tuple[Path, Path]:
+def write_results(rows: list[dict], out_dir: Path, episodes: int,
+                  paired: list[PairedComparison] | None = None) -> tuple[Path, Path]:
     from dgmrl_sumo.files import atomic_write_text
 
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -161,7 +204,7 @@ def write_results(rows: list[dict], out_dir: Path, episodes: int) -> tuple[Path,
                              ("" if isinstance(v, float) else v)) for k, v in r.items()})
     csv_path, md_path = out_dir / "bench.csv", out_dir / "bench.md"
     atomic_write_text(csv_path, buf.getvalue())
-    atomic_write_text(md_path, format_markdown(rows, episodes))
+    atomic_write_text(md_path, format_markdown(rows, episodes, paired))
     return csv_path, md_path
 
 
@@ -174,13 +217,16 @@ def run_bench(episodes: int = 200, workers: int = 2, roots: list[Path] | None = 
         raise UserInputError(f"--episodes: must be >= 1, got {episodes}")
     roots = roots or [PROJECT_ROOT / "runs", PROJECT_ROOT / "checkpoints"]
     out_dir = out_dir or PROJECT_ROOT / "results"
-    rows = reference_rows(episodes, workers, progress) if with_reference else []
+    reference = reference_episodes(episodes, workers, progress) if with_reference else {}
+    rows = [aggregate(driver, scenario, [results]) for (driver, scenario), results in reference.items()]
     groups: dict[tuple[str, str], list[list[EpisodeResult]]] = {}
     for ref in find_runs(roots):
         results, _ = evaluate_run(ref.path, episodes=episodes, workers=workers, progress=progress)
         groups.setdefault((ref.method, ref.scenario), []).append(results)
     rows += [aggregate(m, s, per_seed) for (m, s), per_seed in sorted(groups.items())]
-    csv_path, md_path = write_results(rows, out_dir, episodes)
+    paired = [paired_with_baseline(m, s, per_seed, reference[("constant_speed", s)])
+              for (m, s), per_seed in sorted(groups.items()) if ("constant_speed", s) in reference]
+    csv_path, md_path = write_results(rows, out_dir, episodes, paired)
     if progress:
         print(f"wrote {display(csv_path)} and {display(md_path)}")
     return rows

@@ -2,11 +2,13 @@
 
 The defaults file is the schema: a key that it does not have is an error naming the file and the
 key, and a value must have the type of its default (ints are accepted for floats; a null default
-accepts anything).
+accepts anything). ``torch_threads`` takes a positive int or ``auto``, resolved when the config is
+loaded so that a run's config.yaml records the number used.
 """
 from __future__ import annotations
 
 import copy
+import os
 from pathlib import Path
 from typing import Any
 
@@ -34,6 +36,8 @@ def _type_ok(default: Any, value: Any) -> bool:
         return True
     if isinstance(default, bool):
         return isinstance(value, bool)
+    if default == "auto" and isinstance(value, int) and not isinstance(value, bool):
+        return True  # torch_threads: auto or a count (device: auto or a name, checked later)
     if isinstance(default, float):
         return isinstance(value, (int, float)) and not isinstance(value, bool)
     if isinstance(default, int):
@@ -97,6 +101,19 @@ def method_file(algo: str) -> Path:
     return path
 
 
+AUTO_THREADS_MAX = 4
+
+
+def resolve_torch_threads(value: Any, source: str = "torch_threads") -> int:
+    """``auto``: the CPUs this process may use, at most AUTO_THREADS_MAX (small batches gain
+    nothing from more); otherwise a positive int."""
+    if value == "auto":
+        return max(1, min(AUTO_THREADS_MAX, len(os.sched_getaffinity(0))))
+    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+        raise UserInputError(f"{source}: must be a positive int or 'auto', got {value!r}")
+    return value
+
+
 def load_config(algo: str, overrides: dict | None = None, config_file: str | Path | None = None) -> dict:
     """The fully resolved config of a method: defaults < method file < config_file < overrides."""
     config = _load_yaml_mapping(DEFAULTS_FILE)
@@ -108,6 +125,7 @@ def load_config(algo: str, overrides: dict | None = None, config_file: str | Pat
     if overrides:
         config = merge(config, overrides, "--set")
     config["method"] = algo
+    config["torch_threads"] = resolve_torch_threads(config["torch_threads"])
     return config
 
 

@@ -60,15 +60,13 @@ def bench_train(scenario: str, algo: str = "dgmrl", steps: int = 300, device: st
 
     if steps < 1:
         raise UserInputError(f"--steps: must be >= 1, got {steps}")
-    config = load_config(algo, {"scenario": scenario, "device": device})
+    config = load_config(algo, {"scenario": scenario, "device": device, **(overrides or {})})
     sac_family = config["family"] == "sac_kl"
     changes = {"log": {"checkpoint_every": 10**9}, "total_steps": steps + (warmup if sac_family else 0),
                **({"n_envs": n_envs} if n_envs else {})}
     if sac_family:
         changes["sac"] = {"warmup_steps": warmup}
     config = merge(config, changes, "bench-train")
-    if overrides:
-        config = merge(config, overrides, "--set")
     with tempfile.TemporaryDirectory(prefix="dgmrl_bench_") as tmp:
         run_dir = Path(tmp) / "run"
         if sac_family and config["sac"]["use_prior"]:
@@ -84,6 +82,7 @@ def bench_train(scenario: str, algo: str = "dgmrl", steps: int = 300, device: st
     timed_from = stats["first_update_at"] if sac_family else start
     return {
         "scenario": scenario, "algo": algo, "device": resolve_device(device), "n_envs": config["n_envs"],
+        "torch_threads": config["torch_threads"],
         "steps": steps, "env_steps_per_s": round(steps / (end - timed_from), 2),
         "updates_per_s": round(stats["updates"] / stats["update_s"], 3),
         "timed": "from the first update" if sac_family else "whole run incl. start-up",
@@ -104,11 +103,8 @@ def perf(scenario_env: str = "roundabout_medium", scenario_train: str = "left_tu
 
 
 def main_bench_train(args) -> int:
-    import torch
-
     from dgmrl_sumo.config import parse_set
 
-    torch.set_num_threads(2)
     result = bench_train(args.scenario, args.algo, steps=args.steps, device=args.device, n_envs=args.n_envs,
                          overrides=parse_set(args.set or []))
     print(json.dumps(result))

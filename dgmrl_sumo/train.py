@@ -163,10 +163,11 @@ class BaseTrainer:
         self.ep_seed = [0] * n
         self.ep_actions: list[list[np.ndarray]] = [[] for _ in range(n)]
         self.log = TrainingLog(self.run_dir / "training_log.csv")
+        # written on resume too: a resumed run may have been given a new total_steps
+        atomic_write_text(self.run_dir / "config.yaml", dump_config(c))
         if self.resume:
             self._load_checkpoint()
         else:
-            atomic_write_text(self.run_dir / "config.yaml", dump_config(c))
             obs, info = self.venv.reset(seed=c["seed"])
             self.ep_seed = [ri["episode_seed"] for ri in info["reset_info"]]
             self.obs = obs
@@ -359,8 +360,11 @@ class Trainer(BaseTrainer):
                 prior, path, _ = ensure_prior(c, device=self.device, progress=self.progress)
                 shutil.copyfile(path, run_prior)
         self.agent = build_agent(c, self.venv.single_observation_space, prior, self.device)
+        extras = self.agent.buffer_extras()
+        # the frozen prior's mean/std per frame, computed by the buffer in batched chunks
         self.buffer = ReplayBuffer(c["sac"]["buffer_size"], self.venv.single_observation_space, 2,
-                                   n_envs=c["n_envs"], extras=self.agent.buffer_extras())
+                                   n_envs=c["n_envs"], extras=extras,
+                                   extras_fn=self.agent.prior_stats if extras else None)
 
     def _train_state(self, full: bool) -> dict[str, Any]:
         state = {"agent": self.agent.state_dict()}
@@ -388,7 +392,6 @@ class Trainer(BaseTrainer):
 
     def _loop(self, total: int, bar) -> None:
         n = self.config["n_envs"]
-        extras_of = self.agent.prior_stats
         losses: dict[str, float] = {}
         while self.step < total:
             actions = self._actions()
@@ -398,9 +401,7 @@ class Trainer(BaseTrainer):
             rewards = self.shaped_rewards(next_obs, rewards)
             done = terms | truncs
             real_next = self.final_observations(next_obs, done, infos)
-            self.buffer.add(self.obs, actions, rewards, real_next, terms, truncs,
-                            obs_extras=lambda: extras_of(self.obs),  # only for episode starts
-                            next_extras=extras_of(real_next))
+            self.buffer.add(self.obs, actions, rewards, real_next, terms, truncs)
             self._record_step(actions, rewards, done, infos, next_obs, bar)
             if losses and self.step % 1000 < n:
                 for k, v in losses.items():

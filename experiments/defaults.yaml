@@ -5,7 +5,7 @@ family: sac_kl            # training loop: sac_kl (DGMRL, EPRL, SAC) | ppo (PPO,
 scenario: left_turn
 seed: 0
 device: auto              # auto takes CUDA when present
-torch_threads: 1          # torch threads of the learner; 1 is fastest on a busy 2-core machine
+torch_threads: auto       # learner threads; auto = usable CPUs (max 4). Use 1 when several jobs share a small machine
 total_steps: 200000       # the paper's 200k environment steps
 n_envs: 1                 # environment worker processes stepping while the learner updates
 env:

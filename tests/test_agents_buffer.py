@@ -279,3 +279,82 @@ def test_key_without_history_is_stored_whole():
         np.testing.assert_array_equal(b["obs"]["speed"][j], o["speed"][0])
         np.testing.assert_array_equal(b["next_obs"]["speed"][j], n["speed"][0])
         np.testing.assert_array_equal(b["obs"]["node_mask"][j], o["node_mask"][0])
+
+
+def _stack_summary(stacks):
+    """A per-observation extra that depends on the whole stack (all 7 snapshots and 3 BEV frames)."""
+    nf = stacks["node_features"].reshape(len(stacks["node_features"]), -1).sum(-1)
+    bev = stacks["bev"].reshape(len(stacks["bev"]), -1).astype(np.float64).sum(-1)
+    return {"summary": np.stack([nf, bev], -1).astype(np.float32)}
+
+
+def _chunked_buffer(cap=60, n_envs=2, chunk=8, calls=None):
+    def fn(stacks):
+        if calls is not None:
+            calls.append(len(stacks["bev"]))
+        return _stack_summary(stacks)
+
+    return ReplayBuffer(cap, SPACE, 2, n_envs=n_envs, extras={"summary": (2,)}, extras_fn=fn,
+                        extras_chunk=chunk)
+
+
+def test_extras_fn_computes_chunks_of_rebuilt_observations():
+    calls = []
+    buf = _chunked_buffer(calls=calls)
+    env = FakeVecEnv(2, np.random.default_rng(4))
+    obs = env.reset()
+    for _ in range(60):  # wraps the 60-slot ring
+        nxt, rew, term, trunc, valid = env.step()
+        buf.add(obs, np.zeros((2, 2)), rew, nxt, term, trunc, valid=valid)
+        obs = nxt
+        assert buf.n_written - buf.extras_upto < 8
+    assert calls and set(calls) == {8}  # only whole chunks, batched
+    b = buf.sample(64, np.random.default_rng(1))
+    np.testing.assert_allclose(b.extras["summary"].numpy(),
+                               _stack_summary({k: v.numpy() for k, v in b.obs.items()})["summary"], rtol=1e-6)
+    np.testing.assert_allclose(b.next_extras["summary"].numpy(),
+                               _stack_summary({k: v.numpy() for k, v in b.next_obs.items()})["summary"], rtol=1e-6)
+    # transitions whose chunk is still open are never sampled
+    sampled = buf.sample_numpy(500, np.random.default_rng(2))["slots"]
+    assert (buf.stamp[sampled] < buf.extras_upto).all()
+    with pytest.raises(ValueError, match="computes its extras"):
+        buf.add(obs, np.zeros((2, 2)), rew, nxt, term, trunc, obs_extras={"summary": np.zeros((2, 2))})
+
+
+def test_extras_fn_waits_for_the_first_chunk():
+    buf = _chunked_buffer(n_envs=1, chunk=8)
+    env = FakeVecEnv(1, np.random.default_rng(6), max_len=50)
+    obs = env.reset()
+    for _ in range(6):  # 7 frames written (start + 6): the first chunk of 8 is open
+        nxt, rew, term, trunc, valid = env.step()
+        buf.add(obs, np.zeros((1, 2)), rew, nxt, term, trunc, valid=valid)
+        obs = nxt
+    assert len(buf) == 0
+    nxt, rew, term, trunc, valid = env.step()
+    buf.add(obs, np.zeros((1, 2)), rew, nxt, term, trunc, valid=valid)
+    assert buf.extras_upto == 8 and len(buf) == 7
+
+
+def test_extras_fn_resume_mid_chunk_equals_uninterrupted():
+    rng = np.random.default_rng(8)
+    env = FakeVecEnv(2, rng)
+    obs = env.reset()
+    steps = []
+    for _ in range(50):
+        nxt, rew, term, trunc, valid = env.step()
+        steps.append((obs, rng.random((2, 2)), rew, nxt, term, trunc, valid))
+        obs = nxt
+
+    def feed(b, part):
+        for o, a, r, n, te, tr, v in part:
+            b.add(o, a, r, n, te, tr, valid=v)
+
+    full, first = _chunked_buffer(), _chunked_buffer()
+    feed(full, steps)
+    feed(first, steps[:22])
+    assert first.n_written % 8 != 0  # interrupted inside a chunk
+    resumed = _chunked_buffer()
+    resumed.load_state_dict({k: np.array(v) for k, v in first.state_dict().items()})
+    feed(resumed, steps[22:])
+    for k, v in full.state_dict().items():
+        np.testing.assert_array_equal(resumed.state_dict()[k], v, err_msg=k)

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 import yaml
 
-from dgmrl_sumo.bench import aggregate, find_runs, format_markdown, run_bench
+from dgmrl_sumo.bench import aggregate, find_runs, format_markdown, mcnemar_exact_p, paired_with_baseline, run_bench
 from dgmrl_sumo.evaluate import read_eval_csv, wilson_interval, write_eval_csv
 from dgmrl_sumo.expert.demos import history_indices, load_demos, save_demos
 from dgmrl_sumo.rollout import EpisodeResult, iter_episodes
@@ -92,6 +92,35 @@ def test_bench_over_fabricated_runs(tmp_path, monkeypatch):
     assert "| DGMRL | 0.500" in md and "not trained" in md and "make train SCEN=left_turn ALGO=eprl" in md
     assert "SMARTS" in md and "0.965" in md  # the paper's figures, labelled
     assert "Table II" in md and "| GCN |" in md
+
+
+def test_mcnemar_exact_known_values():
+    assert mcnemar_exact_p(0, 0) == 1.0 and mcnemar_exact_p(5, 5) == 1.0
+    assert mcnemar_exact_p(6, 0) == pytest.approx(2 / 64)  # all 6 discordant pairs one way
+    assert mcnemar_exact_p(39, 16) == pytest.approx(0.00267, abs=2e-5)
+    assert mcnemar_exact_p(16, 39) == mcnemar_exact_p(39, 16)
+
+
+def test_paired_comparison_matches_episodes_by_seed(tmp_path, monkeypatch):
+    import dgmrl_sumo.bench as bench
+
+    baseline = [_episode(i, i % 2 == 0) for i in range(6)]  # succeeds on 0, 2, 4
+    seed_a = [_episode(i, i < 4) for i in reversed(range(6))]  # order must not matter
+    seed_b = [_episode(i, i == 1) for i in range(6)]
+    c = paired_with_baseline("dgmrl", "left_turn", [seed_a, seed_b], baseline)
+    # seed a: wins on 1, 3; losses on 4. seed b: wins on 1; losses on 0, 2, 4
+    assert (c.episodes, c.wins, c.losses) == (12, 3, 4)
+    assert c.p_value == pytest.approx(mcnemar_exact_p(3, 4))
+
+    root = tmp_path / "runs"
+    _fabricated_run(root, "left_turn", "dgmrl", 0, [(100, 0.2)])
+    monkeypatch.setattr(bench, "evaluate_run", lambda path, **kw: ([_episode(i, True) for i in range(6)], {}))
+    monkeypatch.setattr(bench, "reference_episodes", lambda *a, **kw: {
+        ("expert", "left_turn"): [_episode(i, True) for i in range(6)], ("constant_speed", "left_turn"): baseline})
+    rows = run_bench(episodes=6, roots=[root], out_dir=tmp_path / "results", progress=False)
+    assert [(r["method"], r["success_rate"]) for r in rows] == [("expert", 1.0), ("constant_speed", 0.5), ("dgmrl", 1.0)]
+    md = (tmp_path / "results" / "bench.md").read_text()
+    assert "| DGMRL | left_turn | 6 | 3 | 0 | 0.25 |" in md
 
 
 def test_markdown_lists_untrained_methods():

@@ -87,6 +87,19 @@ def test_config_schema_rejects_unknown_keys_and_types():
     assert parse_set(["a.b=3", "c=[1, 2]"]) == {"a": {"b": 3}, "c": [1, 2]}
 
 
+def test_torch_threads_auto_resolves_to_a_count(monkeypatch):
+    import os
+
+    monkeypatch.setattr(os, "sched_getaffinity", lambda pid: set(range(16)))
+    assert load_config("dgmrl")["torch_threads"] == 4  # auto: usable CPUs, at most 4
+    monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {0, 1})
+    assert load_config("dgmrl")["torch_threads"] == 2
+    assert load_config("dgmrl", parse_set(["torch_threads=1"]))["torch_threads"] == 1
+    for bad in ("torch_threads=0", "torch_threads=many", "torch_threads=true"):
+        with pytest.raises(UserInputError, match="torch_threads"):
+            load_config("dgmrl", parse_set([bad]))
+
+
 @pytest.mark.parametrize("args, needle", [
     (["train", "--algo", "nope"], "--algo: unknown value"),
     (["train", "--set", "sac.nope=1"], "unknown key"),

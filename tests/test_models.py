@@ -309,6 +309,34 @@ def test_evolving_weight_matches_torch_gru():
     torch.testing.assert_close(w, torch.stack(ref, 1), atol=1e-5, rtol=1e-5)
 
 
+def test_evolving_weight_gradients_match_torch_gru():
+    """The hand-written backward of the weight recurrence equals autograd through GRUCell."""
+    torch.manual_seed(1)
+    ew = EvolvingWeight(6, 5).double()
+    h = torch.randn(2, T, 4, 6, dtype=torch.float64, requires_grad=True)
+    mask = torch.rand(2, T, 4) > 0.3
+    mask[:, :, 0] = True
+    upstream = torch.randn(2, T, 6, 5, dtype=torch.float64)  # a loss that reads every step
+
+    (ew(h, mask) * upstream).sum().backward()
+    got = {name: p.grad.clone() for name, p in ew.named_parameters()}
+    got_h = h.grad.clone()
+
+    ew.zero_grad()
+    h.grad = None
+    z = ew.summarize(h, mask)
+    state = ew.w0.expand(2, 6, 5).reshape(-1, 5)
+    loss = 0.0
+    for t in range(T):
+        state = torch._VF.gru_cell(z[:, t].reshape(-1, 5), state, ew.weight_ih, ew.weight_hh,
+                                   ew.bias_ih, ew.bias_hh)
+        loss = loss + (state.view(2, 6, 5) * upstream[:, t]).sum()
+    loss.backward()
+    for name, p in ew.named_parameters():
+        torch.testing.assert_close(got[name], p.grad, msg=name)
+    torch.testing.assert_close(got_h, h.grad)
+
+
 def test_summary_is_masked_attention_pooling():
     torch.manual_seed(0)
     ew = EvolvingWeight(4, 3)

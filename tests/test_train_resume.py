@@ -75,3 +75,8 @@ def test_resumed_run_equals_uninterrupted_run(algo, tmp_path, monkeypatch):
     else:
         assert_same_tensors(ca["rollout"], cb["rollout"], "rollout")
     assert log_without_wall_time(a / "training_log.csv") == log_without_wall_time(b / "training_log.csv")
+    import yaml
+
+    # the resumed run records its new total_steps: both folders hold the same resolved config
+    assert yaml.safe_load((b / "config.yaml").read_text()) == yaml.safe_load((a / "config.yaml").read_text())
+    assert yaml.safe_load((b / "config.yaml").read_text())["total_steps"] == n

@@ -21,6 +21,13 @@ added (``need``), and a transition is sampled only if ``need >= n_written - capa
 whose frames were overwritten is ever sampled, and the check costs one comparison per slot.
 
 ``capacity`` counts frames: transitions held = capacity - episode-start frames (1 per episode).
+
+Extras computed by the buffer (``extras_fn``): per-frame quantities of the observation ending at a
+frame (the frozen prior's mean/std) are computed in chunks of ``extras_chunk`` consecutive stamps,
+from stacks rebuilt here, once the chunk's last frame is written: one batched forward instead of one
+per step. A transition is sampled only once its frames' extras exist, so the newest
+``< extras_chunk`` transitions wait for their chunk. Chunk boundaries depend on stamps alone, so an
+interrupted and resumed run computes exactly the same batches.
 """
 
 from __future__ import annotations
@@ -83,6 +90,9 @@ class ReplayBuffer:
             observation ending at that frame (e.g. cached prior mean/std of a frozen prior).
         check_consistency: verify on each ``add`` that ``obs`` equals the stack rebuilt from the
             stream's stored frames (catches a caller that mixes up autoreset; costs a rebuild).
+        extras_fn: optional function from a batch of observations (numpy dict) to the
+            ``extras`` of each; the buffer then computes extras itself in chunks of
+            ``extras_chunk`` frames (see the module doc) and ``add`` takes none.
     """
 
     def __init__(
@@ -95,6 +105,8 @@ class ReplayBuffer:
         frame_channels: Mapping[str, int] | None = None,
         extras: Mapping[str, tuple[int, ...]] | None = None,
         check_consistency: bool = False,
+        extras_fn: Callable[[Mapping[str, np.ndarray]], Mapping[str, np.ndarray]] | None = None,
+        extras_chunk: int = 32,
     ):
         if capacity < 2:
             raise ValueError("capacity must be >= 2")
@@ -136,7 +148,14 @@ class ReplayBuffer:
         self.rewards = np.zeros(self.capacity, np.float32)
         self.terminated = np.zeros(self.capacity, bool)
         self.truncated = np.zeros(self.capacity, bool)
+        if extras_fn is not None and not self.extra_spec:
+            raise ValueError("extras_fn needs extras={name: shape}")
+        if extras_fn is not None and not 1 <= extras_chunk < self.capacity - self.H:
+            raise ValueError(f"extras_chunk must be in [1, capacity - {self.H}), got {extras_chunk}")
+        self.extras_fn = extras_fn
+        self.extras_chunk = int(extras_chunk)
         self.n_written = 0
+        self.extras_upto = 0  # extras_fn mode: every frame with a lower stamp has its extras
         # per stream: stamps of the current episode's last H+1 frames (oldest first), [] = none
         self._recent: list[list[int]] = [[] for _ in range(self.n_envs)]
 
@@ -148,10 +167,11 @@ class ReplayBuffer:
         for key, arr in self.frames.items():
             c = self.frame_ch[key]
             arr[slot] = obs[key][i, -c:] if c else obs[key][i]
-        for key, arr in self.extras.items():
-            if extras is None or key not in extras:
-                raise ValueError(f"add: missing extra '{key}'")
-            arr[slot] = extras[key][i]
+        if self.extras_fn is None:
+            for key, arr in self.extras.items():
+                if extras is None or key not in extras:
+                    raise ValueError(f"add: missing extra '{key}'")
+                arr[slot] = extras[key][i]
         self.stamp[slot] = s
         self.prev[slot] = s if prev is None else prev
         self.has_tr[slot] = False
@@ -189,6 +209,8 @@ class ReplayBuffer:
                 if tuple(np.shape(o[key])) != (self.n_envs,) + shape:
                     raise ValueError(f"add: {name}['{key}'] has shape {np.shape(o[key])}, "
                                      f"expected {(self.n_envs,) + shape}")
+        if self.extras_fn is not None and (obs_extras is not None or next_extras is not None):
+            raise ValueError("add: this buffer computes its extras (extras_fn); pass none")
         for i in range(self.n_envs):
             if valid is not None and not valid[i]:
                 continue
@@ -211,6 +233,18 @@ class ReplayBuffer:
             self.truncated[slot] = truncated[i]
             if terminated[i] or truncated[i]:
                 recent.clear()
+        if self.extras_fn is not None:
+            while self.n_written - self.extras_upto >= self.extras_chunk:
+                self._compute_extras(self.extras_upto, self.extras_upto + self.extras_chunk)
+
+    def _compute_extras(self, lo: int, hi: int) -> None:
+        """extras_fn on the observations ending at stamps lo..hi-1, stored in their slots."""
+        stamps = np.arange(lo, hi, dtype=np.int64)
+        stacks = self._gather(self._chains(stamps, self.H - 1), next_only=True)
+        values = self.extras_fn(stacks)
+        for key, arr in self.extras.items():
+            arr[stamps % self.capacity] = np.asarray(values[key], np.float32).reshape((hi - lo,) + arr.shape[1:])
+        self.extras_upto = hi
 
     def _check_stream(self, obs: Mapping[str, np.ndarray], i: int) -> None:
         recent = self._recent[i]
@@ -239,7 +273,10 @@ class ReplayBuffer:
     def _valid_mask(self) -> np.ndarray:
         size = min(self.n_written, self.capacity)
         lo = self.n_written - self.capacity
-        return self.has_tr[:size] & (self.need[:size] >= lo)
+        valid = self.has_tr[:size] & (self.need[:size] >= lo)
+        if self.extras_fn is not None:
+            valid &= self.stamp[:size] < self.extras_upto
+        return valid
 
     def _chains(self, stamps: np.ndarray, depth: int) -> np.ndarray:
         """(B, depth+1) stamps: column k is the k-th ancestor (saturating at episode start)."""
@@ -322,6 +359,7 @@ class ReplayBuffer:
             recent[i, : len(r)] = r
         sd["recent"] = recent
         sd["meta"] = np.array([self.capacity, self.n_envs, self.act_dim, self.n_written], np.int64)
+        sd["extras_upto"] = np.array([self.extras_upto], np.int64)
         if as_tensors:
             sd = {k: torch.from_numpy(np.ascontiguousarray(v)) for k, v in sd.items()}
         return sd
@@ -349,4 +387,6 @@ class ReplayBuffer:
         self.has_tr[size:] = False
         self.stamp[size:] = -1
         self.n_written = n_written
+        # checkpoints older than extras_fn stored every frame's extras
+        self.extras_upto = int(np.asarray(sd["extras_upto"])[0]) if "extras_upto" in sd else n_written
         self._recent = [[int(x) for x in row if x >= 0] for row in np.asarray(sd["recent"])]

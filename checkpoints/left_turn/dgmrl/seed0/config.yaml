@@ -3,8 +3,8 @@ family: sac_kl
 scenario: left_turn
 seed: 0
 device: auto
-torch_threads: 1
-total_steps: 15000
+torch_threads: 2
+total_steps: 32000
 n_envs: 1
 env:
   density: null
@@ -31,15 +31,15 @@ sac:
   gamma: 0.99
   tau: 0.005
   batch_size: 32
-  buffer_size: 20000
+  buffer_size: 30000
   warmup_steps: 1000
   updates_per_step: 1
   hidden:
   - 256
   - 256
   actor_encoder: detached
-  alpha: 0.5
-  kl_budget: 1.0
+  alpha: 1.0
+  kl_budget: 0.05
   use_prior: true
   auto_entropy: true
   min_std: 0.01
@@ -83,4 +83,4 @@ gail:
   env_reward_coef: 0.0
 log:
   window: 20
-  checkpoint_every: 4000
+  checkpoint_every: 5000

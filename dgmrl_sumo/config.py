@@ -36,13 +36,27 @@ def _type_ok(default: Any, value: Any) -> bool:
         return True
     if isinstance(default, bool):
         return isinstance(value, bool)
-    if default == "auto" and isinstance(value, int) and not isinstance(value, bool):
-        return True  # torch_threads: auto or a count (device: auto or a name, checked later)
     if isinstance(default, float):
         return isinstance(value, (int, float)) and not isinstance(value, bool)
     if isinstance(default, int):
         return isinstance(value, int) and not isinstance(value, bool)
     return isinstance(value, type(default))
+
+
+AUTO_THREADS_MAX = 4
+
+
+def resolve_torch_threads(value: Any, source: str = "torch_threads") -> int:
+    """``auto``: the CPUs this process may use, at most AUTO_THREADS_MAX (small batches gain
+    nothing from more); otherwise a positive int."""
+    if value == "auto":
+        return max(1, min(AUTO_THREADS_MAX, len(os.sched_getaffinity(0))))
+    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+        raise UserInputError(f"{source}: must be a positive int or 'auto', got {value!r}")
+    return value
+
+
+VALUE_CHECKS = {"torch_threads": resolve_torch_threads}
 
 
 def merge(base: dict, overlay: dict, source: str, prefix: str = "") -> dict:
@@ -57,6 +71,8 @@ def merge(base: dict, overlay: dict, source: str, prefix: str = "") -> dict:
             if not isinstance(value, dict):
                 raise UserInputError(f"{source}: {name} must be a mapping")
             out[key] = merge(default, value, source, f"{name}.")
+        elif name in VALUE_CHECKS:  # keys whose values the default's type does not describe
+            out[key] = VALUE_CHECKS[name](value, f"{source}: {name}")
         elif not _type_ok(default, value):
             raise UserInputError(f"{source}: {name} must be {type(default).__name__}, got {value!r}")
         else:
@@ -99,19 +115,6 @@ def method_file(algo: str) -> Path:
     if algo in RESERVED_FILES or not path.is_file():
         raise UserInputError(f"--algo: unknown value {algo!r} (choose from {', '.join(available_algos())})")
     return path
-
-
-AUTO_THREADS_MAX = 4
-
-
-def resolve_torch_threads(value: Any, source: str = "torch_threads") -> int:
-    """``auto``: the CPUs this process may use, at most AUTO_THREADS_MAX (small batches gain
-    nothing from more); otherwise a positive int."""
-    if value == "auto":
-        return max(1, min(AUTO_THREADS_MAX, len(os.sched_getaffinity(0))))
-    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-        raise UserInputError(f"{source}: must be a positive int or 'auto', got {value!r}")
-    return value
 
 
 def load_config(algo: str, overrides: dict | None = None, config_file: str | Path | None = None) -> dict:

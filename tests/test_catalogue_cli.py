@@ -96,8 +96,10 @@ def test_torch_threads_auto_resolves_to_a_count(monkeypatch):
     assert load_config("dgmrl")["torch_threads"] == 2
     assert load_config("dgmrl", parse_set(["torch_threads=1"]))["torch_threads"] == 1
     for bad in ("torch_threads=0", "torch_threads=many", "torch_threads=true"):
-        with pytest.raises(UserInputError, match="torch_threads"):
+        with pytest.raises(UserInputError, match="--set: torch_threads: must be a positive int or 'auto'"):
             load_config("dgmrl", parse_set([bad]))
+    with pytest.raises(UserInputError, match="device must be str"):  # other "auto" keys keep their type check
+        load_config("dgmrl", parse_set(["device=3"]))
 
 
 @pytest.mark.parametrize("args, needle", [

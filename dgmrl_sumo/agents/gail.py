@@ -18,7 +18,6 @@ Its scene encoder is its own copy of the `encoder:` block's (the paper's GAIL: t
 
 from __future__ import annotations
 
-import dataclasses
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
@@ -29,6 +28,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from dgmrl_sumo.agents.common import graph_dims, make_adam, obs_spec, resolve_device
+from dgmrl_sumo.config_section import ConfigSection
 from dgmrl_sumo.errors import UserInputError
 from dgmrl_sumo.models import EncoderConfig, build_encoder
 from dgmrl_sumo.models.heads import mlp
@@ -40,8 +40,10 @@ REWARD_CHUNK = 256
 
 
 @dataclass
-class GAILConfig:
+class GAILConfig(ConfigSection):
     """The `gail:` block of a config (experiments/defaults.yaml documents each key)."""
+
+    SECTION = "gail"
 
     enabled: bool = True
     disc_lr: float = 3e-4
@@ -63,21 +65,6 @@ class GAILConfig:
                 raise UserInputError(f"gail.{name}: must be an integer >= 1, got {value!r}")
         if self.disc_lr <= 0:
             raise UserInputError("gail.disc_lr: must be > 0")
-
-    @classmethod
-    def from_dict(cls, data: Mapping[str, Any] | None, seed: int = 0) -> GAILConfig:
-        """From the yaml `gail:` block; unknown keys raise UserInputError."""
-        data = dict(data or {})
-        known = [f.name for f in dataclasses.fields(cls)]
-        for key in data:
-            if key not in known:
-                raise UserInputError(f"gail.{key}: unknown key (known: {', '.join(known)})")
-        return cls(**{"seed": seed, **data})
-
-    def to_dict(self) -> dict[str, Any]:
-        d = dataclasses.asdict(self)
-        d["hidden"] = list(self.hidden)
-        return d
 
 
 def executed_controls(actions: np.ndarray | torch.Tensor) -> torch.Tensor:

@@ -18,7 +18,6 @@ Per update, on a rollout of T steps x n envs (advantages from :func:`compute_gae
 
 from __future__ import annotations
 
-import dataclasses
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
@@ -36,6 +35,7 @@ from dgmrl_sumo.agents.common import (
     spec_to_plain,
 )
 from dgmrl_sumo.agents.distributions import gaussian_entropy, gaussian_log_prob
+from dgmrl_sumo.config_section import ConfigSection
 from dgmrl_sumo.errors import UserInputError
 from dgmrl_sumo.models import EncoderConfig, build_encoder
 from dgmrl_sumo.models.heads import mlp
@@ -44,8 +44,10 @@ FORMAT = "dgmrl_sumo.ppo/1"
 
 
 @dataclass
-class PPOConfig:
+class PPOConfig(ConfigSection):
     """The `ppo:` block of a config (experiments/defaults.yaml documents each key)."""
+
+    SECTION = "ppo"
 
     lr: float = 3e-4
     rollout_steps: int = 1024
@@ -73,21 +75,6 @@ class PPOConfig:
             raise UserInputError("ppo: clip and lr must be > 0")
         if not self.hidden:
             raise UserInputError("ppo.hidden: needs at least one layer")
-
-    @classmethod
-    def from_dict(cls, data: Mapping[str, Any] | None, seed: int = 0) -> PPOConfig:
-        """From the yaml `ppo:` block; unknown keys raise UserInputError."""
-        data = dict(data or {})
-        known = [f.name for f in dataclasses.fields(cls)]
-        for key in data:
-            if key not in known:
-                raise UserInputError(f"ppo.{key}: unknown key (known: {', '.join(known)})")
-        return cls(**{"seed": seed, **data})
-
-    def to_dict(self) -> dict[str, Any]:
-        d = dataclasses.asdict(self)
-        d["hidden"] = list(self.hidden)
-        return d
 
 
 def compute_gae(rewards: np.ndarray, values: np.ndarray, next_values: np.ndarray, terminated: np.ndarray,

@@ -9,7 +9,6 @@ RL policy there.
 
 from __future__ import annotations
 
-import dataclasses
 import os
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
@@ -30,6 +29,7 @@ from dgmrl_sumo.agents.common import (
     spec_to_plain,
 )
 from dgmrl_sumo.agents.distributions import gaussian_nll, mixture_moments
+from dgmrl_sumo.config_section import ConfigSection
 from dgmrl_sumo.errors import UserInputError
 from dgmrl_sumo.models import EncoderConfig, build_encoder
 from dgmrl_sumo.models.heads import GaussianPolicyHead
@@ -38,8 +38,10 @@ FORMAT = "dgmrl_sumo.prior/1"
 
 
 @dataclass
-class PriorConfig:
+class PriorConfig(ConfigSection):
     """Ensemble and training settings (EPRL defaults)."""
+
+    SECTION = "prior"
 
     k: int = 5
     lr: float = 3e-4
@@ -57,11 +59,6 @@ class PriorConfig:
                 raise UserInputError(f"prior.{name}: must be >= 1, got {getattr(self, name)!r}")
         if self.epochs < 0 or self.lr <= 0 or self.label_noise < 0 or self.min_std < 0:
             raise UserInputError("prior: epochs, label_noise, min_std must be >= 0 and lr > 0")
-
-    def to_dict(self) -> dict[str, Any]:
-        d = dataclasses.asdict(self)
-        d["hidden"] = list(self.hidden)
-        return d
 
 
 class PriorMember(nn.Module):

@@ -53,6 +53,7 @@ from dgmrl_sumo.agents.common import (
 )
 from dgmrl_sumo.agents.distributions import gaussian_log_prob, kl_diag_gaussians
 from dgmrl_sumo.agents.prior import ExpertPrior
+from dgmrl_sumo.config_section import ConfigSection
 from dgmrl_sumo.errors import UserInputError
 from dgmrl_sumo.models import EncoderConfig, build_encoder
 from dgmrl_sumo.models.heads import GaussianPolicyHead, QHead, VHead, mlp
@@ -62,9 +63,11 @@ LOG_STD_MIN, LOG_STD_MAX = -5.0, 2.0
 
 
 @dataclass
-class SACKLConfig:
+class SACKLConfig(ConfigSection):
     """Hyper-parameters (paper / EPRL defaults). ``buffer_size``, ``warmup_steps`` and
     ``updates_per_step`` are read by the trainer."""
+
+    SECTION = "agent"
 
     lr: float = 5e-5
     actor_lr: float | None = None  # None: same as lr
@@ -100,21 +103,6 @@ class SACKLConfig:
         for name in ("batch_size", "buffer_size", "updates_per_step"):
             if int(getattr(self, name)) < 1:
                 raise UserInputError(f"agent.{name}: must be >= 1, got {getattr(self, name)!r}")
-
-    @classmethod
-    def from_dict(cls, data: Mapping[str, Any] | None) -> SACKLConfig:
-        """From a yaml mapping; unknown keys raise UserInputError."""
-        data = dict(data or {})
-        known = [f.name for f in dataclasses.fields(cls)]
-        for key in data:
-            if key not in known:
-                raise UserInputError(f"agent.{key}: unknown key (known: {', '.join(known)})")
-        return cls(**data)
-
-    def to_dict(self) -> dict[str, Any]:
-        d = dataclasses.asdict(self)
-        d["hidden"] = list(self.hidden)
-        return d
 
 
 class SquashedGaussianHead(nn.Module):

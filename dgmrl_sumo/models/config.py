@@ -2,11 +2,10 @@
 
 from __future__ import annotations
 
-import dataclasses
-from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
+from dgmrl_sumo.config_section import ConfigSection
 from dgmrl_sumo.errors import UserInputError
 
 MODALITIES = ("both", "image", "graph", "kinematic")
@@ -15,7 +14,7 @@ FUSIONS = ("attention", "concat")
 
 
 @dataclass
-class EncoderConfig:
+class EncoderConfig(ConfigSection):
     """Scene-encoder settings (the ``encoder:`` block of an experiment yaml).
 
     modalities: "both" (DGMRL: BEV CNN + graph), "image" (EPRL: CNN only), "graph"
@@ -34,6 +33,8 @@ class EncoderConfig:
         stay 0) before fusion / readout. Without it the two modalities differ in scale by
         ~100x at initialisation (image features ~0.02, STC-DGNN embeddings ~5).
     """
+
+    SECTION = "encoder"
 
     modalities: str = "both"
     graph_encoder: str = "stc_dgnn"
@@ -69,22 +70,6 @@ class EncoderConfig:
             raise UserInputError(
                 f"encoder.attention_heads: {self.attention_heads} does not divide encoder.image_dim {self.image_dim}"
             )
-
-    @classmethod
-    def from_dict(cls, data: Mapping[str, Any] | None) -> EncoderConfig:
-        """Build from a yaml mapping; unknown keys and bad values raise UserInputError."""
-        data = dict(data or {})
-        known = [f.name for f in dataclasses.fields(cls)]
-        for key in data:
-            if key not in known:
-                raise UserInputError(f"encoder.{key}: unknown key (known: {', '.join(known)})")
-        return cls(**data)
-
-    def to_dict(self) -> dict[str, Any]:
-        """Plain types only (lists, not tuples), so yaml.safe_dump can write it."""
-        out = dataclasses.asdict(self)
-        out["cnn_channels"] = list(self.cnn_channels)
-        return out
 
 
 def _choice(key: str, value: Any, choices: tuple[str, ...]) -> None:

@@ -14,12 +14,25 @@ DEVICE ?= auto
 EPISODES ?= 200
 SET ?=
 PYTEST_ARGS ?=
+# campaigns: CAMPAIGN is a name in experiments/campaigns/ (cpu, paper) or a yaml file
+CAMPAIGN ?= cpu
+PARALLEL ?= 1
+BACKEND ?= local
+ADDRESS ?=
+STORAGE ?=
 
 TRAIN_ARGS := --scenario $(SCEN) --algo $(ALGO) --seed $(SEED) --device $(DEVICE) \
 	$(if $(STEPS),--steps $(STEPS)) $(if $(OUT),--out $(OUT)) $(if $(RESUME),--resume) \
 	$(foreach s,$(SET),--set $(s))
 
-.PHONY: install test nets lint train demos prior bench plot perf render clean
+CAMPAIGN_ARGS := $(CAMPAIGN) $(if $(STORAGE),--storage $(STORAGE))
+# --device only when DEVICE is given: otherwise the campaign file's own device
+CAMPAIGN_RUN_ARGS := $(CAMPAIGN_ARGS) --parallel $(PARALLEL) --backend $(BACKEND) $(if $(ADDRESS),--address $(ADDRESS)) \
+	$(if $(filter command line environment,$(origin DEVICE)),--device $(DEVICE))
+# bench and plot read a campaign's runs too when CAMPAIGN is given on the command line
+BENCH_CAMPAIGN := $(if $(filter command line environment,$(origin CAMPAIGN)),--campaign $(CAMPAIGN))
+
+.PHONY: install test nets lint train demos prior bench plot perf soak render clean campaign campaign-status campaign-export
 
 install: $(VENV)/.installed
 
@@ -50,13 +63,25 @@ prior: install
 	$(PY) -m dgmrl_sumo prior --scenario $(SCEN)
 
 bench: install
-	$(PY) -m dgmrl_sumo bench --episodes $(EPISODES)
+	$(PY) -m dgmrl_sumo bench --episodes $(EPISODES) $(BENCH_CAMPAIGN)
 
 plot: install
-	$(PY) -m dgmrl_sumo plot
+	$(PY) -m dgmrl_sumo plot $(BENCH_CAMPAIGN)
+
+campaign: install
+	$(PY) -m dgmrl_sumo campaign run $(CAMPAIGN_RUN_ARGS)
+
+campaign-status: install
+	$(PY) -m dgmrl_sumo campaign status $(CAMPAIGN_ARGS)
+
+campaign-export: install
+	$(PY) -m dgmrl_sumo campaign export $(CAMPAIGN_ARGS)
 
 perf: install
 	$(PY) -m dgmrl_sumo perf
+
+soak: install
+	$(PY) -m dgmrl_sumo soak
 
 render: install
 	$(PY) -m dgmrl_sumo render --scenario $(SCEN) --policy expert --out results/$(SCEN)_expert.gif

@@ -6,23 +6,33 @@ seeds of each seed's success rate; the 95% Wilson interval is over all pooled te
 Every method is also compared with constant_speed on the very same test episodes (same seeds, so
 the same traffic): wins, losses and the exact two-sided McNemar p-value, a sharper test of "better
 than constant_speed" than comparing two intervals.
+Where a method has 3 or more seeds, the interquartile mean of the seeds' success rates and its
+stratified-bootstrap interval (dgmrl_sumo.stats) are given too, per scenario and over scenarios.
+A run that cannot be evaluated (a broken checkpoint) is reported on one line and left out.
+Where a method has several seeds, its cell also gives the standard deviation of the seeds' success
+rates (population std, as the bands of `make plot`). `--campaign FILE` adds a campaign's run
+folders; a <scenario>/<method>/<seed> found in several roots counts once, from the first root.
 """
 from __future__ import annotations
 
 import csv
 import io
 import math
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from dgmrl_sumo.errors import UserInputError, WorkerFailed
 from dgmrl_sumo.evaluate import evaluate_run, wilson_interval
+from dgmrl_sumo.files import check_writable
 from dgmrl_sumo.paths import EXPERIMENTS_DIR, PROJECT_ROOT, display
 from dgmrl_sumo.rollout import EpisodeResult, iter_episodes
+from dgmrl_sumo.stats import MIN_SEEDS_FOR_IQM, stratified_bootstrap_ci
 
-BENCH_COLUMNS = ["method", "scenario", "episodes", "success_rate", "ci_low", "ci_high", "collision_rate",
-                 "timeout_rate", "mean_time_to_goal_s", "seeds"]
+BENCH_COLUMNS = ["method", "scenario", "episodes", "success_rate", "success_std", "ci_low", "ci_high",
+                 "collision_rate", "timeout_rate", "mean_time_to_goal_s", "seeds", "iqm", "iqm_ci_low", "iqm_ci_high"]
 SCENARIOS = ("left_turn", "roundabout_easy", "roundabout_medium", "roundabout_hard")
 TABLE1_METHODS = {"gail": "GAIL", "ppo": "PPO", "sac_lstm": "SAC", "eprl": "EPRL", "dgmrl": "DGMRL"}
 TABLE2_METHODS = {"dgmrl_gcn": "GCN", "dgmrl_gcn_gru": "GCN+GRU", "dgmrl": "STC-DGNN"}
@@ -39,9 +49,14 @@ class RunRef:
     path: Path
 
 
+def default_roots() -> list[Path]:
+    return [PROJECT_ROOT / "runs", PROJECT_ROOT / "checkpoints"]
+
+
 def find_runs(roots: list[Path]) -> list[RunRef]:
-    """Every trained run folder under the roots (<root>/<scenario>/<method>/<seed>/checkpoints/*.pt)."""
-    found = []
+    """Every trained run folder under the roots (<root>/<scenario>/<method>/<seed>/checkpoints/*.pt);
+    a run also under an earlier root (e.g. a campaign's run and its export) counts once, the first."""
+    found: dict[tuple[str, str, str], RunRef] = {}
     for root in roots:
         if not root.is_dir():
             continue
@@ -49,9 +64,9 @@ def find_runs(roots: list[Path]) -> list[RunRef]:
             run = cfg.parent
             ck = run / "checkpoints"
             if (ck / "best.pt").is_file() or (ck / "last.pt").is_file():
-                found.append(RunRef(method=run.parent.name, scenario=run.parent.parent.name,
-                                    seed_name=run.name, path=run))
-    return found
+                ref = RunRef(method=run.parent.name, scenario=run.parent.parent.name, seed_name=run.name, path=run)
+                found.setdefault((ref.scenario, ref.method, ref.seed_name), ref)
+    return list(found.values())
 
 
 def aggregate(method: str, scenario: str, per_seed: list[list[EpisodeResult]]) -> dict:
@@ -61,15 +76,28 @@ def aggregate(method: str, scenario: str, per_seed: list[list[EpisodeResult]]) -
     successes = sum(r.success for r in pooled)
     lo, hi = wilson_interval(successes, n)
     ttg = [r.time_to_goal_s for r in pooled if r.success]
+    seed_rates = [np.mean([r.success for r in s]) for s in per_seed]
     return {
         "method": method, "scenario": scenario, "episodes": n,
-        "success_rate": float(np.mean([np.mean([r.success for r in s]) for s in per_seed])),
+        "success_rate": float(np.mean(seed_rates)),
+        "success_std": float(np.std(seed_rates)) if len(per_seed) > 1 else float("nan"),
         "ci_low": lo, "ci_high": hi,
         "collision_rate": sum(r.collision for r in pooled) / n,
         "timeout_rate": sum(r.timeout for r in pooled) / n,
         "mean_time_to_goal_s": float(np.mean(ttg)) if ttg else float("nan"),
         "seeds": len(per_seed),
+        **iqm_of_seeds([per_seed]),
     }
+
+
+def iqm_of_seeds(tasks: list[list[list[EpisodeResult]]]) -> dict:
+    """IQM of the seeds' success rates with its 95% stratified-bootstrap interval (strata: the
+    tasks, e.g. scenarios); NaN unless every task has MIN_SEEDS_FOR_IQM seeds or more."""
+    if not tasks or min(len(t) for t in tasks) < MIN_SEEDS_FOR_IQM:
+        return {"iqm": float("nan"), "iqm_ci_low": float("nan"), "iqm_ci_high": float("nan")}
+    rates = [[float(np.mean([r.success for r in seed])) for seed in task] for task in tasks]
+    point, low, high = stratified_bootstrap_ci(rates)
+    return {"iqm": point, "iqm_ci_low": low, "iqm_ci_high": high}
 
 
 def mcnemar_exact_p(wins: int, losses: int) -> float:
@@ -118,7 +146,9 @@ def reference_episodes(episodes: int, workers: int, progress: bool,
 def _fmt_rate(row: dict | None) -> str:
     if row is None:
         return "not trained"
-    return f"{row['success_rate']:.3f} [{row['ci_low']:.2f}, {row['ci_high']:.2f}]"
+    spread = row.get("success_std", math.nan)
+    std = "" if math.isnan(spread) else f" ± {spread:.3f}"
+    return f"{row['success_rate']:.3f}{std} [{row['ci_low']:.2f}, {row['ci_high']:.2f}]"
 
 
 def _read_paper_table(name: str) -> list[dict]:
@@ -129,14 +159,33 @@ def _read_paper_table(name: str) -> list[dict]:
         return list(csv.DictReader(fh))
 
 
-def format_markdown(rows: list[dict], episodes: int, paired: list[PairedComparison] | None = None) -> str:
+def _iqm_section(rows: list[dict], overall: dict[str, dict]) -> list[str]:
+    """bench.md lines: the IQM of every row with enough seeds and of each method over scenarios."""
+    lines = [f"## Interquartile mean over seeds (methods with {MIN_SEEDS_FOR_IQM} or more seeds)", ""]
+    cells = [(r["method"], r["scenario"], r["seeds"], r) for r in rows if not math.isnan(r.get("iqm", math.nan))]
+    cells += [(m, f"all ({o['scenarios']} scenarios)", o["seeds"], o) for m, o in sorted(overall.items())]
+    if not cells:
+        return lines + [f"No method has {MIN_SEEDS_FOR_IQM} seeds yet (`make train SEED=k` for more).", ""]
+    lines += ["IQM: mean of the middle 50% of the seeds' success rates; [95% stratified-bootstrap interval, "
+              "resampling seeds within each scenario], as the `rliable` library computes them.", "",
+              "| method | scenario | seeds | IQM |", "|---|---|---|---|"]
+    for method, scenario, seeds, r in cells:
+        lines.append(f"| {TABLE1_METHODS.get(method, method)} | {scenario} | {seeds} | "
+                     f"{r['iqm']:.3f} [{r['iqm_ci_low']:.2f}, {r['iqm_ci_high']:.2f}] |")
+    return lines + [""]
+
+
+def format_markdown(rows: list[dict], episodes: int, paired: list[PairedComparison] | None = None, *,
+                    overall: dict[str, dict] | None = None, skipped: list[str] | None = None) -> str:
     """bench.md: our tables (with reference drivers and not-trained rows), the paired comparison
-    with constant_speed, and the paper's figures."""
+    with constant_speed, IQMs (`overall`: per method over scenarios), the paper's figures and the
+    runs that could not be evaluated (`skipped`, one line each)."""
     by_key = {(r["method"], r["scenario"]): r for r in rows}
     lines = [
         "# Benchmark: success rate on held-out test traffic",
         "",
-        f"Each cell: success rate (mean over seeds) [95% Wilson interval over the pooled episodes]; "
+        f"Each cell: success rate (mean over seeds, ± their standard deviation where there are several) "
+        f"[95% Wilson interval over the pooled episodes]; "
         f"{episodes} test episodes per seed. Produced by `make bench EPISODES={episodes}`.",
         "",
         "## Table I (ours, SUMO)",
@@ -164,6 +213,7 @@ def format_markdown(rows: list[dict], episodes: int, paired: list[PairedComparis
             lines.append(f"| {TABLE1_METHODS.get(c.method, c.method)} | {c.scenario} | {c.episodes} | "
                          f"{c.wins} | {c.losses} | {c.p_value:.2g} |")
         lines.append("")
+    lines += _iqm_section(rows, overall or {})
     for title, table, scen in (("Table II: graph encoder (ours)", TABLE2_METHODS, ("left_turn", "roundabout_hard")),
                                ("Table III: fusion (ours)", TABLE3_METHODS, ("left_turn", "roundabout_hard"))):
         if not any((m, s) in by_key for m in table for s in scen if m != "dgmrl"):
@@ -188,11 +238,14 @@ def format_markdown(rows: list[dict], episodes: int, paired: list[PairedComparis
         lines.append("")
     if not_trained:
         lines += ["## Not trained yet", "", "Train them with:", ""] + [f"    {c}" for c in not_trained] + [""]
+    if skipped:
+        lines += ["## Runs not evaluated", ""] + [f"- {line}" for line in skipped] + [""]
     return "\n".join(lines)
 
 
 def write_results(rows: list[dict], out_dir: Path, episodes: int,
-                  paired: list[PairedComparison] | None = None) -> tuple[Path, Path]:
+                  paired: list[PairedComparison] | None = None, **sections) -> tuple[Path, Path]:
+    """results/bench.{csv,md}; `sections` go to format_markdown (overall, skipped)."""
     from dgmrl_sumo.files import atomic_write_text
 
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -204,36 +257,59 @@ def write_results(rows: list[dict], out_dir: Path, episodes: int,
                              ("" if isinstance(v, float) else v)) for k, v in r.items()})
     csv_path, md_path = out_dir / "bench.csv", out_dir / "bench.md"
     atomic_write_text(csv_path, buf.getvalue())
-    atomic_write_text(md_path, format_markdown(rows, episodes, paired))
+    atomic_write_text(md_path, format_markdown(rows, episodes, paired, **sections))
     return csv_path, md_path
 
 
 def run_bench(episodes: int = 200, workers: int = 2, roots: list[Path] | None = None,
               out_dir: Path | None = None, progress: bool = True, with_reference: bool = True) -> list[dict]:
     """Evaluate every run found plus the reference drivers; write results/bench.{csv,md}."""
-    from dgmrl_sumo.errors import UserInputError
-
     if episodes < 1:
         raise UserInputError(f"--episodes: must be >= 1, got {episodes}")
-    roots = roots or [PROJECT_ROOT / "runs", PROJECT_ROOT / "checkpoints"]
-    out_dir = out_dir or PROJECT_ROOT / "results"
+    roots = roots or default_roots()
+    out_dir = check_writable(out_dir or PROJECT_ROOT / "results", "--out", folder=True)
     reference = reference_episodes(episodes, workers, progress) if with_reference else {}
     rows = [aggregate(driver, scenario, [results]) for (driver, scenario), results in reference.items()]
     groups: dict[tuple[str, str], list[list[EpisodeResult]]] = {}
+    skipped = []
     for ref in find_runs(roots):
-        results, _ = evaluate_run(ref.path, episodes=episodes, workers=workers, progress=progress)
+        try:
+            results, _ = evaluate_run(ref.path, episodes=episodes, workers=workers, progress=progress)
+        except (UserInputError, WorkerFailed) as exc:  # one broken run must not hide the others
+            skipped.append(f"{display(ref.path)}: {exc}")
+            print(f"bench: skipped {skipped[-1]}", file=sys.stderr)
+            continue
         groups.setdefault((ref.method, ref.scenario), []).append(results)
     rows += [aggregate(m, s, per_seed) for (m, s), per_seed in sorted(groups.items())]
+    overall = {}
+    for method in sorted({m for m, _ in groups}):
+        tasks = [per_seed for (m, _), per_seed in sorted(groups.items()) if m == method]
+        if len(tasks) > 1 and not math.isnan(iqm_of_seeds(tasks)["iqm"]):
+            overall[method] = {**iqm_of_seeds(tasks), "scenarios": len(tasks), "seeds": sum(map(len, tasks))}
     paired = [paired_with_baseline(m, s, per_seed, reference[("constant_speed", s)])
               for (m, s), per_seed in sorted(groups.items()) if ("constant_speed", s) in reference]
-    csv_path, md_path = write_results(rows, out_dir, episodes, paired)
+    csv_path, md_path = write_results(rows, out_dir, episodes, paired, overall=overall, skipped=skipped)
     if progress:
         print(f"wrote {display(csv_path)} and {display(md_path)}")
     return rows
 
 
+def given_roots(runs: list[str] | None, campaigns: list[str] | None = None) -> list[Path] | None:
+    """The folders of --runs (None: the defaults), each of which must exist; the run folders of
+    --campaign files come first, before --runs or the defaults."""
+    for r in runs or []:
+        if not Path(r).is_dir():
+            raise UserInputError(f"--runs {r}: no such folder")
+    roots = [Path(r) for r in runs] if runs else None
+    if campaigns:
+        from dgmrl_sumo.campaign.spec import campaign_roots
+
+        roots = campaign_roots(campaigns) + (roots or default_roots())
+    return roots
+
+
 def main_bench(args) -> int:
-    roots = [Path(r) for r in args.runs] if args.runs else None
+    roots = given_roots(args.runs, args.campaign)
     run_bench(episodes=args.episodes, workers=args.workers, roots=roots,
               out_dir=Path(args.out) if args.out else None, progress=not args.quiet,
               with_reference=not args.no_reference)

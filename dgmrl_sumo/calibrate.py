@@ -9,6 +9,10 @@ from dgmrl_sumo.rollout import iter_episodes, summarise
 def calibrate(scenarios: list[str], drivers: list[str], episodes: int = 100, workers: int = 2,
               split: str = "test", seed: int = 0, density: str | None = None, progress: bool = True) -> list[dict]:
     """One row per (scenario, driver) over `episodes` episodes with seeds seed..seed+episodes-1."""
+    from dgmrl_sumo.scenarios.catalogue import get_scenario
+
+    for scenario in scenarios:  # every name is checked before the first episode runs
+        get_scenario(scenario)
     rows = []
     env_kwargs = {"split": split, **({"density": density} if density else {})}
     for scenario in scenarios:

@@ -7,16 +7,97 @@ import sys
 from collections.abc import Callable
 from pathlib import Path
 
-from dgmrl_sumo.errors import UserInputError
+from dgmrl_sumo.errors import UserInputError, WorkerFailed
+from dgmrl_sumo.files import check_writable
 
 EXIT_USER_ERROR = 2
+EXIT_FAILED = 1
+
+
+class _HelpFormatter(argparse.HelpFormatter):
+    """Every option's help ends with its default, unless it has none or the help names it."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        text = action.help or ""
+        default = action.default
+        if not action.option_strings or default in (None, False, argparse.SUPPRESS) or "default" in text:
+            return text
+        shown = " ".join(map(str, default)) if isinstance(default, (list, tuple)) else default
+        return f"{text} (default: {shown})"
 
 
 class _Parser(argparse.ArgumentParser):
-    """argparse with one-line errors (exit code 2)."""
+    """argparse with one-line errors (exit code 2) and defaults in the help."""
+
+    def __init__(self, *args, **kwargs) -> None:
+        kwargs.setdefault("formatter_class", _HelpFormatter)
+        super().__init__(*args, **kwargs)
 
     def error(self, message: str):  # noqa: D401 - argparse API
         self.exit(EXIT_USER_ERROR, f"{self.prog}: error: {message}\n")
+
+
+def _count(minimum: int = 1) -> Callable[[str], int]:
+    """argparse type: an integer >= minimum (argparse names the option in the error)."""
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be an integer, got {text!r}") from None
+        if value < minimum:
+            raise argparse.ArgumentTypeError(f"must be >= {minimum}, got {value}")
+        return value
+
+    parse.__name__ = f"integer >= {minimum}"
+    return parse
+
+
+def versions() -> str:
+    """One line: this package's, torch's and SUMO's versions (no heavy imports)."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    from dgmrl_sumo import __version__
+
+    def installed(name: str) -> str:
+        try:
+            return version(name)
+        except PackageNotFoundError:
+            return "not installed"
+
+    return f"dgmrl-sumo {__version__}, torch {installed('torch')}, SUMO {installed('eclipse-sumo')} " \
+           f"(libsumo {installed('libsumo')})"
+
+
+class _VersionAction(argparse.Action):
+    def __init__(self, option_strings, dest=argparse.SUPPRESS, default=argparse.SUPPRESS, help=None):
+        super().__init__(option_strings, dest=dest, default=default, nargs=0, help=help)
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        print(versions())
+        parser.exit(0)
+
+
+def _known(kind: str) -> list[str]:
+    """Names for help texts: catalogue scenarios, methods of experiments/, reference drivers."""
+    try:
+        if kind == "scenarios":
+            from dgmrl_sumo.scenarios.catalogue import scenario_names
+
+            return scenario_names()
+        if kind == "methods":
+            from dgmrl_sumo.config import available_algos
+
+            return available_algos()
+    except UserInputError:  # a broken catalogue must not break --help; commands report it
+        return []
+    from dgmrl_sumo.expert import REFERENCE_DRIVERS
+
+    return list(REFERENCE_DRIVERS)
+
+
+def _one_of(names: list[str]) -> str:
+    return f"one of: {', '.join(names)}" if names else "none found"
 
 
 def _cmd_scenarios(args) -> int:
@@ -63,7 +144,7 @@ def _cmd_demos(args) -> int:
     from dgmrl_sumo.paths import display
     from dgmrl_sumo.pipeline import demos_path
 
-    out = args.out or demos_path(args.scenario)
+    out = check_writable(args.out or demos_path(args.scenario), "--out")
     if args.driver == "human":
         from dgmrl_sumo.expert.human import record_human_demos
 
@@ -85,13 +166,20 @@ def _cmd_prior(args) -> int:
 
     overrides = parse_set(args.set or [])
     overrides["scenario"] = args.scenario
-    overrides["seed"] = args.seed
+    if args.seed is not None:
+        overrides.setdefault("prior", {})["seed"] = args.seed
     config = load_config(args.algo, overrides)
     import torch
 
     torch.set_num_threads(int(config["torch_threads"]))
     _, path, metrics = ensure_prior(config, device="cpu", progress=not args.quiet)
-    result = {"prior": display(path), "train_nll": metrics.get("train_nll"), "heldout_nll": metrics.get("val_nll")}
+    result = {"prior": display(path), "train_nll": metrics.get("train_nll"), "heldout_nll": metrics.get("val_nll"),
+              "chosen_round": metrics.get("chosen_round"),
+              "train_traffic_success": metrics.get("train_traffic_success")}
+    if args.export:
+        from dgmrl_sumo.pipeline import export_prior
+
+        result["exported"] = display(export_prior(path, args.scenario))
     if args.episodes > 0:
         seeds = list(range(args.episodes))
         episodes = list(iter_episodes(args.scenario, {"prior": str(path)}, seeds, workers=args.workers,
@@ -104,7 +192,23 @@ def _cmd_prior(args) -> int:
 def _cmd_train(args) -> int:
     from dgmrl_sumo.train import main_train
 
+    if args.out:
+        check_writable(args.out, "--out", folder=True)
     return main_train(args)
+
+
+def _cmd_export(args) -> int:
+    from dgmrl_sumo.agents.policy import checkpoint_of_run, export_run
+    from dgmrl_sumo.evaluate import export_evaluation, run_eval_key
+    from dgmrl_sumo.paths import display
+
+    run, out = Path(args.run), check_writable(args.out, "--out", folder=True)
+    key = run_eval_key(run)[0]  # before the export: exporting in place rewrites the checkpoint
+    export_run(run, out, checkpoint_of_run(run).name)
+    episodes = export_evaluation(run, key, out)
+    print(f"wrote {display(out)}: {checkpoint_of_run(out).name}"
+          + (f" and eval.csv ({episodes} test episodes)" if episodes else " (no stored evaluation to copy)"))
+    return 0
 
 
 def _lazy(module: str, func: str) -> Callable:
@@ -118,10 +222,11 @@ def _lazy(module: str, func: str) -> Callable:
 
 
 def _cmd_plot(args) -> int:
+    from dgmrl_sumo.bench import given_roots
     from dgmrl_sumo.paths import display
     from dgmrl_sumo.plot import plot_curves
 
-    roots = [Path(r) for r in args.runs] if args.runs else None
+    roots = given_roots(args.runs, args.campaign)
     for path in plot_curves(roots, Path(args.out) if args.out else None):
         print(f"wrote {display(path)}")
     return 0
@@ -138,116 +243,181 @@ def _cmd_calibrate(args) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    scenarios, methods, drivers = _known("scenarios"), _known("methods"), _known("drivers")
+    scenario_help, method_help = f"a scenario of the catalogue, {_one_of(scenarios)}", f"{_one_of(methods)}"
     parser = _Parser(prog="dgmrl", description="DGMRL driving decisions on SUMO")
-    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    parser.add_argument("--version", action=_VersionAction, help="print the package, torch and SUMO versions")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser, metavar="COMMAND")
 
-    p = sub.add_parser("scenarios", help="print the scenario catalogue")
-    p.add_argument("--catalogue", default=None, help="a scenarios.yaml (default experiments/scenarios.yaml)")
+    def command(name: str, text: str) -> argparse.ArgumentParser:
+        return sub.add_parser(name, help=text, description=text[0].upper() + text[1:] + ".")
+
+    p = command("scenarios", "print the scenario catalogue")
+    p.add_argument("--catalogue", default=None, metavar="YAML",
+                   help="a scenarios.yaml (default: experiments/scenarios.yaml)")
     p.set_defaults(func=_cmd_scenarios)
 
-    p = sub.add_parser("validate", help="check .net.xml, .rou.xml and scenario yaml files")
-    p.add_argument("files", nargs="+")
-    p.add_argument("--net", default=None, help="network to check route files against")
+    p = command("validate", "check .net.xml, .rou.xml and scenario yaml files")
+    p.add_argument("files", nargs="+", metavar="FILE", help="files to check (.net.xml, .rou.xml, .yaml)")
+    p.add_argument("--net", default=None, metavar="NET_XML",
+                   help="network to check route files against (default: the net of the same name)")
     p.set_defaults(func=_cmd_validate)
 
-    p = sub.add_parser("nets", help="regenerate networks/*.net.xml with netconvert")
-    p.add_argument("names", nargs="*", help="only these networks (default: all)")
+    p = command("nets", "regenerate networks/*.net.xml with netconvert")
+    p.add_argument("names", nargs="*", metavar="NAME", help="only these networks, e.g. left_turn (default: all)")
     p.set_defaults(func=_cmd_nets)
 
-    p = sub.add_parser("demos", help="record expert demonstrations")
-    p.add_argument("--scenario", default="left_turn")
-    p.add_argument("--episodes", type=int, default=40)
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--driver", default="expert", help="expert (SUMO's driver) or human (keyboard, needs pygame)")
-    p.add_argument("--out", default=None, help="default data/<scenario>/demos_expert.npz")
-    p.add_argument("--quiet", action="store_true")
+    p = command("demos", "record expert demonstrations")
+    p.add_argument("--scenario", default="left_turn", help=scenario_help)
+    p.add_argument("--episodes", type=_count(1), default=40, help="successful episodes to keep")
+    p.add_argument("--seed", type=_count(0), default=0, help="reset seed of the first episode")
+    p.add_argument("--driver", default="expert", choices=[*drivers, "human"],
+                   help="who drives: a reference driver (expert is SUMO's own driver) or human (keyboard, "
+                        "needs pygame)")
+    p.add_argument("--out", default=None, metavar="NPZ", help="default: data/<scenario>/demos_expert.npz")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_demos)
 
-    p = sub.add_parser("prior", help="fit the imitative expert prior (K-member ensemble) on demonstrations")
-    p.add_argument("--scenario", default="left_turn")
-    p.add_argument("--algo", default="dgmrl", help="whose encoder the prior uses (dgmrl, eprl, ...)")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--episodes", type=int, default=20, help="test episodes driven by the prior (0: skip)")
-    p.add_argument("--workers", type=int, default=2)
-    p.add_argument("--set", action="append", metavar="KEY=VALUE", help="config override, e.g. prior.epochs=20")
-    p.add_argument("--quiet", action="store_true")
+    p = command("prior", "fit the imitative expert prior (K-member ensemble) on demonstrations")
+    p.add_argument("--scenario", default="left_turn", help=scenario_help)
+    p.add_argument("--algo", default="dgmrl", help=f"whose config's prior: section to use, {method_help}")
+    p.add_argument("--seed", type=_count(0), default=None, help="the prior's seed (default: prior.seed, 0)")
+    p.add_argument("--episodes", type=_count(0), default=20, help="test episodes driven by the prior (0: skip)")
+    p.add_argument("--workers", type=_count(1), default=2, help="worker processes for those episodes")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE",
+                   help="config override, e.g. prior.epochs=20 (repeatable; keys of experiments/defaults.yaml)")
+    p.add_argument("--export", action="store_true",
+                   help="also copy it to checkpoints/<scenario>/prior.pt, the committed default prior")
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.set_defaults(func=_cmd_prior)
 
-    p = sub.add_parser("train", help="train a method on a scenario")
-    p.add_argument("--scenario", default=None)
-    p.add_argument("--algo", default="dgmrl")
-    p.add_argument("--seed", type=int, default=None)
-    p.add_argument("--steps", type=int, default=None, help="total environment steps")
-    p.add_argument("--out", default=None, help="run folder (default runs/<scenario>/<algo>/seed<k>)")
+    p = command("train", "train a method on a scenario")
+    p.add_argument("--scenario", default=None, help=f"{scenario_help} (default: the method's, left_turn)")
+    p.add_argument("--algo", default="dgmrl", help=f"the method (experiments/<algo>.yaml), {method_help}")
+    p.add_argument("--seed", type=_count(0), default=None, help="random seed (default: the config's, 0)")
+    p.add_argument("--steps", type=_count(1), default=None,
+                   help="total environment steps (default: the config's total_steps)")
+    p.add_argument("--out", default=None, metavar="DIR", help="run folder (default: runs/<scenario>/<algo>/seed<k>)")
     p.add_argument("--resume", action="store_true", help="continue the run in --out from checkpoints/last.pt")
-    p.add_argument("--device", default=None, help="auto | cpu | cuda")
-    p.add_argument("--config", default=None, help="an extra yaml overlaid on the method's")
-    p.add_argument("--set", action="append", metavar="KEY=VALUE", help="config override, e.g. sac.batch_size=64")
-    p.add_argument("--quiet", action="store_true")
+    p.add_argument("--device", default=None, choices=["auto", "cpu", "cuda"],
+                   help="where the networks run (default: the config's, auto: cuda if available)")
+    p.add_argument("--config", default=None, metavar="YAML", help="an extra yaml overlaid on the method's")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE",
+                   help="config override, e.g. sac.batch_size=64 (repeatable; keys of experiments/defaults.yaml)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_train)
 
-    p = sub.add_parser("evaluate", help="evaluate a run's best checkpoint on held-out test traffic")
-    p.add_argument("--run", required=True, help="a training run folder")
-    p.add_argument("--episodes", type=int, default=200)
-    p.add_argument("--workers", type=int, default=2)
-    p.add_argument("--seed", type=int, default=0, help="first episode seed (episode i uses seed + i)")
-    p.add_argument("--scenario", default=None, help="default: the run's scenario")
-    p.add_argument("--fresh", action="store_true", help="do not reuse an eval.csv of the same checkpoint")
-    p.add_argument("--quiet", action="store_true")
+    p = command("evaluate", "evaluate a run's best checkpoint on held-out test traffic")
+    p.add_argument("--run", required=True, metavar="DIR", help="a training run folder")
+    p.add_argument("--episodes", type=_count(1), default=200, help="test episodes")
+    p.add_argument("--workers", type=_count(1), default=2, help="worker processes")
+    p.add_argument("--seed", type=_count(0), default=0, help="first episode seed (episode i uses seed + i)")
+    p.add_argument("--scenario", default=None, help=f"{scenario_help} (default: the run's)")
+    p.add_argument("--fresh", action="store_true",
+                   help="run every episode again instead of reusing stored episodes of the same checkpoint")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_lazy("dgmrl_sumo.evaluate", "main_evaluate"))
 
-    p = sub.add_parser("bench", help="success table of every trained run + reference drivers")
-    p.add_argument("--episodes", type=int, default=200)
-    p.add_argument("--workers", type=int, default=2)
-    p.add_argument("--runs", action="append", help="folders to search (default runs/ and checkpoints/)")
-    p.add_argument("--out", default=None, help="default results/")
+    p = command("export", "copy a run without optimiser state or replay buffer, with its stored evaluation")
+    p.add_argument("--run", required=True, metavar="DIR", help="a training run folder")
+    p.add_argument("--out", required=True, metavar="DIR",
+                   help="the folder to write (may be --run itself: rewrites its checkpoint slim)")
+    p.set_defaults(func=_cmd_export)
+
+    campaign_help = "also a campaign's runs (a yaml or a name in experiments/campaigns/), repeatable"
+    p = command("bench", "success table of every trained run + reference drivers")
+    p.add_argument("--episodes", type=_count(1), default=200, help="test episodes per run and driver")
+    p.add_argument("--workers", type=_count(1), default=2, help="worker processes")
+    p.add_argument("--runs", action="append", metavar="DIR",
+                   help="folders to search, repeatable (default: runs/ and checkpoints/)")
+    p.add_argument("--campaign", action="append", metavar="FILE", help=campaign_help)
+    p.add_argument("--out", default=None, metavar="DIR", help="where bench.csv and bench.md go (default: results/)")
     p.add_argument("--no-reference", action="store_true", help="skip the expert/constant_speed rows")
-    p.add_argument("--quiet", action="store_true")
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.set_defaults(func=_lazy("dgmrl_sumo.bench", "main_bench"))
 
-    p = sub.add_parser("plot", help="training curves (success rate over the last 20 episodes)")
-    p.add_argument("--runs", action="append", help="folders to search (default runs/ and checkpoints/)")
-    p.add_argument("--out", default=None, help="default results/")
+    p = command("plot", "training curves (success rate over the last 20 episodes)")
+    p.add_argument("--runs", action="append", metavar="DIR",
+                   help="folders to search, repeatable (default: runs/ and checkpoints/)")
+    p.add_argument("--campaign", action="append", metavar="FILE", help=campaign_help)
+    p.add_argument("--out", default=None, metavar="DIR", help="where the PNGs go (default: results/)")
     p.set_defaults(func=_cmd_plot)
 
-    p = sub.add_parser("calibrate", help="success/collision/timeout of the reference drivers")
-    p.add_argument("--scenarios", nargs="+", default=["left_turn", "roundabout_easy", "roundabout_medium",
-                                                        "roundabout_hard"])
-    p.add_argument("--drivers", nargs="+", default=["expert", "constant_speed", "random"])
-    p.add_argument("--episodes", type=int, default=100)
-    p.add_argument("--workers", type=int, default=2)
-    p.add_argument("--quiet", action="store_true")
+    p = command("campaign", "a grid of runs from one campaign file: run, status, export")
+    steps = p.add_subparsers(dest="campaign_command", required=True, parser_class=_Parser, metavar="STEP")
+    file_help = "a campaign yaml, or the name of one in experiments/campaigns/ (cpu, paper)"
+    storage_help = "where the run folders are (default: the file's storage, runs/campaigns/<name>)"
+    c = steps.add_parser("run", help="train and evaluate every run that is not done; resumes interrupted runs",
+                         description="Train every run that is not finished (an interrupted one resumes from its "
+                                     "last.pt), evaluate every trained run not evaluated yet, skip the rest.")
+    c.add_argument("file", metavar="FILE", help=file_help)
+    c.add_argument("--parallel", type=_count(1), default=1, help="local backend: runs at a time")
+    c.add_argument("--backend", default="local", choices=["local", "ray"], help="where the runs go")
+    c.add_argument("--address", default=None, help="ray: the cluster (default: start a local one; 'auto': "
+                                                   "the one `ray start` runs on this machine)")
+    c.add_argument("--storage", default=None, metavar="DIR", help=storage_help + "; on a cluster, a shared folder")
+    c.add_argument("--device", default=None, choices=["auto", "cpu", "cuda"], help="default: the file's")
+    c.set_defaults(func=_lazy("dgmrl_sumo.campaign.runner", "main_run"))
+    c = steps.add_parser("status", help="a table of every run; also written as campaign_status.md beside the runs")
+    c.add_argument("file", metavar="FILE", help=file_help)
+    c.add_argument("--storage", default=None, metavar="DIR", help=storage_help)
+    c.set_defaults(func=_lazy("dgmrl_sumo.campaign.runner", "main_status"))
+    c = steps.add_parser("export", help="copy the done runs, small (no replay buffer or optimiser state), "
+                                        "with their evaluation, into checkpoints/")
+    c.add_argument("file", metavar="FILE", help=file_help)
+    c.add_argument("--storage", default=None, metavar="DIR", help=storage_help)
+    c.add_argument("--to", default=None, metavar="DIR", help="default: checkpoints/")
+    c.set_defaults(func=_lazy("dgmrl_sumo.campaign.runner", "main_export"))
+
+    p = command("calibrate", "success/collision/timeout of the reference drivers")
+    p.add_argument("--scenarios", nargs="+", default=scenarios or ["left_turn"], metavar="SCENARIO",
+                   help=scenario_help.replace("a scenario", "scenarios"))
+    p.add_argument("--drivers", nargs="+", default=["expert", "constant_speed", "random"], choices=drivers,
+                   metavar="DRIVER", help=f"reference drivers, {_one_of(drivers)}")
+    p.add_argument("--episodes", type=_count(1), default=100, help="test episodes per scenario and driver")
+    p.add_argument("--workers", type=_count(1), default=2, help="worker processes")
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.set_defaults(func=_cmd_calibrate)
 
-    p = sub.add_parser("bench-train", help="training throughput (JSON)")
-    p.add_argument("--scenario", default="left_turn")
-    p.add_argument("--algo", default="dgmrl")
-    p.add_argument("--steps", type=int, default=300)
-    p.add_argument("--device", default="cpu", help="cpu | cuda | auto")
-    p.add_argument("--n-envs", type=int, default=None)
-    p.add_argument("--set", action="append", metavar="KEY=VALUE")
+    p = command("bench-train", "training throughput (JSON)")
+    p.add_argument("--scenario", default="left_turn", help=scenario_help)
+    p.add_argument("--algo", default="dgmrl", help=method_help)
+    p.add_argument("--steps", type=_count(1), default=300, help="environment steps timed")
+    p.add_argument("--device", default="cpu", choices=["auto", "cpu", "cuda"], help="where the networks run")
+    p.add_argument("--n-envs", type=_count(1), default=None, help="environment workers (default: the config's)")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE", help="config override (repeatable)")
     p.set_defaults(func=_lazy("dgmrl_sumo.perf", "main_bench_train"))
 
-    p = sub.add_parser("perf", help="bench-env and bench-train, one JSON object")
-    p.add_argument("--env-steps", type=int, default=3000)
-    p.add_argument("--train-steps", type=int, default=300)
+    p = command("perf", "bench-env and bench-train, one JSON object")
+    p.add_argument("--env-steps", type=_count(1), default=3000, help="steps of bench-env")
+    p.add_argument("--train-steps", type=_count(1), default=300, help="steps of bench-train")
     p.set_defaults(func=_lazy("dgmrl_sumo.perf", "main_perf"))
 
-    p = sub.add_parser("bench-env", help="environment throughput (JSON)")
-    p.add_argument("--scenario", default="roundabout_medium")
-    p.add_argument("--steps", type=int, default=3000)
-    p.add_argument("--workers", type=int, default=1)
-    p.add_argument("--seed", type=int, default=0)
+    p = command("soak", "thousands of short episodes, one env and a vector env with workers killed (JSON)")
+    p.add_argument("--scenario", default="roundabout_medium", help=scenario_help)
+    p.add_argument("--episodes", type=_count(1), default=5000, help="episodes in each of the two parts")
+    p.add_argument("--max-steps", type=_count(1), default=20, help="step cap of an episode (short: cheap episodes)")
+    p.add_argument("--workers", type=_count(1), default=2, help="worker processes of the vector env")
+    p.add_argument("--kill-every", type=_count(1), default=500,
+                   help="vector steps between killing a worker (kill -9)")
+    p.add_argument("--seed", type=_count(0), default=0, help="random seed of actions and resets")
+    p.set_defaults(func=_lazy("dgmrl_sumo.soak", "main_soak"))
+
+    p = command("bench-env", "environment throughput (JSON)")
+    p.add_argument("--scenario", default="roundabout_medium", help=scenario_help)
+    p.add_argument("--steps", type=_count(1), default=3000, help="environment steps timed")
+    p.add_argument("--workers", type=_count(1), default=1, help="also time a vector env of this many workers (> 1)")
+    p.add_argument("--seed", type=_count(0), default=0, help="random seed")
     p.set_defaults(func=_cmd_bench_env)
 
-    p = sub.add_parser("render", help="write a GIF of one episode")
-    p.add_argument("--scenario", default="left_turn")
-    p.add_argument("--policy", default="expert", help="expert | constant_speed | random (or --run DIR)")
-    p.add_argument("--run", default=None, help="a training run folder: drive its best checkpoint")
-    p.add_argument("--out", default="episode.gif")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--split", default="test", choices=["train", "test"])
-    p.add_argument("--max-steps", type=int, default=None)
+    p = command("render", "write a GIF of one episode")
+    p.add_argument("--scenario", default="left_turn", help=scenario_help)
+    p.add_argument("--policy", default="expert", choices=drivers, help="a reference driver (ignored with --run)")
+    p.add_argument("--run", default=None, metavar="DIR", help="a training run folder: drive its best checkpoint")
+    p.add_argument("--out", default="episode.gif", metavar="GIF", help="the GIF to write")
+    p.add_argument("--seed", type=_count(0), default=0, help="reset seed of the episode")
+    p.add_argument("--split", default="test", choices=["train", "test"], help="which traffic seeds")
+    p.add_argument("--max-steps", type=_count(1), default=None, help="step cap (default: the scenario's)")
     p.set_defaults(func=_cmd_render)
     return parser
 
@@ -260,6 +430,9 @@ def main(argv: list[str] | None = None) -> int:
     except UserInputError as exc:
         print(str(exc).replace("\n", " "), file=sys.stderr)
         return EXIT_USER_ERROR
+    except WorkerFailed as exc:
+        print(str(exc).replace("\n", " "), file=sys.stderr)
+        return EXIT_FAILED
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130

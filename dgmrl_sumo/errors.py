@@ -8,3 +8,8 @@ class UserInputError(Exception):
     ``"networks/left_turn.net.xml: line 3: lane 'e1_0' has no shape"``.
     The CLI prints it on one line to stderr and exits with code 2.
     """
+
+
+class WorkerFailed(RuntimeError):
+    """A worker process died (killed, out of memory, a crash in SUMO). The CLI prints it on one
+    line and exits with code 1."""

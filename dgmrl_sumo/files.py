@@ -30,3 +30,27 @@ def atomic_file(path: str | os.PathLike, mode: str = "wb") -> Iterator[IO]:
 def atomic_write_text(path: str | os.PathLike, text: str) -> None:
     with atomic_file(path, "w") as fh:
         fh.write(text)
+
+
+def check_writable(path: str | os.PathLike, option: str, folder: bool = False) -> Path:
+    """`path` if a file (or with folder=True, a folder) can be written there; otherwise a
+    UserInputError naming `option` and the path. Meant to run before any long work; missing
+    folders on the way are left for the writer to create."""
+    from dgmrl_sumo.errors import UserInputError
+    from dgmrl_sumo.paths import display
+
+    p = Path(path)
+    shown = f"{option} {display(p)}"
+    if p.exists() and p.is_dir() != folder:
+        raise UserInputError(f"{shown}: {'not a folder' if folder else 'is a folder, give a file name'}")
+    existing = p if folder and p.exists() else p.parent
+    while not existing.exists():
+        existing = existing.parent
+    if not existing.is_dir():
+        raise UserInputError(f"{shown}: {display(existing)} is a file, not a folder")
+    try:
+        with tempfile.TemporaryFile(dir=existing):
+            pass
+    except OSError as exc:
+        raise UserInputError(f"{shown}: cannot write in {display(existing)} ({exc.strerror or exc})") from None
+    return p

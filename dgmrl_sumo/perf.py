@@ -35,11 +35,10 @@ def _untrained_prior(config: dict, run_dir: Path) -> None:
     """Place a randomly initialised prior in the run folder: same compute as a fitted one, no demos."""
     from dgmrl_sumo.agents.prior import ExpertPrior
     from dgmrl_sumo.envs.driving_env import DrivingEnv
-    from dgmrl_sumo.models import EncoderConfig
-    from dgmrl_sumo.pipeline import prior_config
+    from dgmrl_sumo.pipeline import prior_config, prior_encoder_config
 
     env = DrivingEnv(config["scenario"], n_nodes=config["env"]["n_nodes"])
-    prior = ExpertPrior(env.observation_space, 2, EncoderConfig.from_dict(config["encoder"]), prior_config(config))
+    prior = ExpertPrior(env.observation_space, 2, prior_encoder_config(config), prior_config(config))
     run_dir.mkdir(parents=True, exist_ok=True)
     prior.save(run_dir / "prior.pt")
 

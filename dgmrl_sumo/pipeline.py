@@ -1,19 +1,46 @@
 """Demonstrations and the expert prior as cached, reproducible pipeline steps.
 
-Demonstrations live in data/<scenario>/demos_expert.npz; a fitted prior in
-data/<scenario>/prior_<key>.pt, where the key hashes the encoder and prior settings and the demo
-file, so a changed setting fits a new prior instead of reusing a stale one.
+The prior of a scenario is built once and shared by every KL-regularised method (DGMRL, EPRL, the
+ablations) and seed: its settings are the `prior:` section of the config alone (with its own
+`prior.encoder` and `prior.seed`), never the policy's encoder, so that the ablation tables compare
+policy encoders and not priors.
+
+Building it (`train_prior`):
+1. `prior.demo_episodes` successful expert episodes on training traffic (data/<scenario>/demos_expert.npz),
+   and `prior.pushed_episodes` DART-style ones: SUMO's driver pushed off its speed by N(0, push_sigma)
+   m/s for a second now and then, labelled on its own steps only, so that the data shows how the expert
+   recovers from states it would not drive into (data/<scenario>/demos_pushed_<sigma>.npz);
+2. fit the K-member ensemble on them;
+3. DAgger, `prior.dagger_rounds` times: the current prior drives `prior.dagger_episodes` training
+   episodes, SUMO's driver labels every state the prior visits (DrivingEnv.expert_action), the
+   labelled states join the data, and the ensemble is fitted anew on all of it;
+4. keep the round whose prior drove best (closed-loop success on training traffic, measured on the
+   episodes the next round records; the last round is measured on as many extra episodes). Held-out
+   NLL is not used: it does not predict closed-loop driving. The test split is never touched.
+
+A fitted prior is cached as data/<scenario>/prior_<key>.pt, the key hashing the prior settings, the
+observation settings and the demonstrations; a committed checkpoints/<scenario>/prior.pt with the
+same key is used as it is, so a fresh clone does not fit it again.
 """
 from __future__ import annotations
 
 import hashlib
 import json
+import os
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
+from dgmrl_sumo.errors import UserInputError
 from dgmrl_sumo.paths import PROJECT_ROOT, display
 
-DATA_DIR = PROJECT_ROOT / "data"
+# demonstrations and fitted priors; DGMRL_DATA moves them (a shared folder for a cluster, a temporary one)
+DATA_DIR = Path(os.environ["DGMRL_DATA"]) if os.environ.get("DGMRL_DATA") else PROJECT_ROOT / "data"
+COMMITTED_DIR = PROJECT_ROOT / "checkpoints"
+# reset seeds of the prior's own closed-loop episodes on training traffic (apart from the demos')
+DAGGER_SEED_BASE = 100_000
+PUSHED_SEED_BASE = 50_000
+OBS_SETTINGS = ("n_nodes", "radius", "tau", "density")
 
 
 def demos_path(scenario: str) -> Path:
@@ -21,7 +48,8 @@ def demos_path(scenario: str) -> Path:
 
 
 def ensure_demos(scenario: str, episodes: int, seed: int = 0, progress: bool = True, force: bool = False) -> Path:
-    """Record expert demonstrations for `scenario` unless a file with at least `episodes` exists."""
+    """Expert demonstrations for `scenario` holding at least `episodes` episodes (recorded from reset
+    seed `seed` on when missing). Users take exactly the count they need (load_demos(episodes=...))."""
     import numpy as np
 
     from dgmrl_sumo.expert.demos import record_demos
@@ -35,43 +63,75 @@ def ensure_demos(scenario: str, episodes: int, seed: int = 0, progress: bool = T
     return path
 
 
+def ensure_pushed(scenario: str, episodes: int, sigma: float, env_kwargs: dict, seed: int = 0,
+                  progress: bool = True) -> Path:
+    """DART-style demonstrations (SUMO's driver, pushed off its speed now and then) holding at least
+    `episodes` episodes, recorded when missing: data/<scenario>/demos_pushed_<sigma>.npz."""
+    import numpy as np
+
+    from dgmrl_sumo.expert.demos import record_pushed, save_demos
+
+    path = DATA_DIR / scenario / f"demos_pushed_{sigma:g}.npz"
+    if path.is_file():
+        with np.load(path) as data:
+            if int(data["meta_episodes"]) >= episodes and int(data["meta_seed"]) == seed:
+                return path
+    seeds = list(range(PUSHED_SEED_BASE + seed * episodes, PUSHED_SEED_BASE + (seed + 1) * episodes))
+    recorded, _ = record_pushed(scenario, sigma, seeds, env_kwargs, progress=progress)
+    save_demos(path, recorded, {"scenario": scenario, "driver": "expert_pushed", "episodes": episodes,
+                                "seed": seed, "sigma": sigma})
+    return path
+
+
 def prior_config(config: dict):
     from dgmrl_sumo.agents.prior import PriorConfig
 
     p = config["prior"]
     return PriorConfig(k=p["members"], lr=p["lr"], batch_size=p["batch_size"], epochs=p["epochs"],
                        label_noise=p["label_noise"], min_std=p["min_std"], hidden=tuple(p["hidden"]),
-                       seed=config["seed"])
+                       mean_head=p["mean_head"], seed=p["seed"])
 
 
-def prior_path(config: dict, demos: Path) -> Path:
-    digest = hashlib.sha256(demos.read_bytes()).hexdigest()[:12]
-    key = json.dumps({"encoder": config["encoder"], "prior": config["prior"], "seed": config["seed"],
-                      "demos": digest}, sort_keys=True)
-    return DATA_DIR / config["scenario"] / f"prior_{hashlib.sha256(key.encode()).hexdigest()[:12]}.pt"
+def prior_encoder_config(config: dict):
+    from dgmrl_sumo.models import EncoderConfig
+
+    return EncoderConfig.from_dict(config["prior"]["encoder"])
 
 
-def ensure_prior(config: dict, device: str = "cpu", progress: bool = True) -> tuple[Any, Path, dict]:
-    """The fitted expert prior for this config (recording demos and fitting it when missing)."""
+def demos_digest(path: Path) -> str:
+    """A hash of a demo file's arrays (not of its zip container, which holds time stamps)."""
+    import numpy as np
+
+    h = hashlib.sha256()
+    with np.load(path, allow_pickle=False) as data:
+        for key in sorted(data.files):
+            h.update(key.encode())
+            h.update(np.ascontiguousarray(data[key]).tobytes())
+    return h.hexdigest()[:12]
+
+
+def prior_key(config: dict, demos: Path) -> str:
+    digest = demos_digest(demos)
+    env = {k: config["env"].get(k) for k in OBS_SETTINGS}
+    key = json.dumps({"scenario": config["scenario"], "prior": config["prior"], "env": env, "demos": digest},
+                     sort_keys=True)
+    return hashlib.sha256(key.encode()).hexdigest()[:12]
+
+
+def fit_prior(config: dict, data: dict, device: str = "cpu", progress: bool = True, desc: str = "prior"):
+    """A new ensemble of the config's prior settings, fitted on `data` (load_demos arrays)."""
     from tqdm import tqdm
 
     from dgmrl_sumo.agents.prior import ExpertPrior
-    from dgmrl_sumo.expert.demos import load_demos
-    from dgmrl_sumo.models import EncoderConfig
+    from dgmrl_sumo.expert.demos import LABELLED
 
-    scenario = config["scenario"]
-    demos = ensure_demos(scenario, config["prior"]["demo_episodes"], seed=config["seed"], progress=progress)
-    path = prior_path(config, demos)
-    if path.is_file():
-        prior = ExpertPrior.load(path, device=device)
-        return prior, path, prior.fit_metrics
-    data = load_demos(demos)
-    data.pop("episode_starts")
+    keep = data[LABELLED]  # pushed steps carry no expert action
+    data = {k: v[keep] for k, v in data.items() if k not in ("episode_starts", LABELLED)}
     obs_space = {k: (v.shape[1:], v.dtype) for k, v in data.items() if k != "actions"}
     pcfg = prior_config(config)
-    prior = ExpertPrior(obs_space, 2, EncoderConfig.from_dict(config["encoder"]), pcfg, device=device)
-    total = pcfg.k * pcfg.epochs
-    bar = tqdm(total=total, desc=f"prior {scenario} (K={pcfg.k})", disable=not progress, unit="epoch")
+    prior = ExpertPrior(obs_space, 2, prior_encoder_config(config), pcfg, device=device)
+    bar = tqdm(total=pcfg.k * pcfg.epochs, desc=f"{desc} (K={pcfg.k}, {len(data['actions'])} samples)",
+               disable=not progress, unit="epoch", leave=False)
 
     def on_epoch(member: int, epoch: int, loss: float) -> None:
         bar.update(1)
@@ -80,7 +140,132 @@ def ensure_prior(config: dict, device: str = "cpu", progress: bool = True) -> tu
     metrics = prior.fit(data, progress=on_epoch)
     bar.close()
     prior.fit_metrics = {k: v for k, v in metrics.items() if k != "history"}
-    prior.save(path)
+    return prior
+
+
+def train_prior(config: dict, device: str = "cpu", progress: bool = True):
+    """Demonstrations -> prior -> DAgger rounds; the round that drove best on training traffic."""
+    import numpy as np
+
+    from dgmrl_sumo.agents.policy import PriorPolicy, env_kwargs_of
+    from dgmrl_sumo.expert.demos import (
+        LABELLED,
+        PolicyBehaviour,
+        concat_datasets,
+        episodes_dataset,
+        load_demos,
+        record_labelled,
+    )
+
+    p, scenario = config["prior"], config["scenario"]
+    demos = ensure_demos(scenario, p["demo_episodes"], seed=p["seed"], progress=progress)
+    datasets = [load_demos(demos, episodes=p["demo_episodes"])]
+    env_kwargs = env_kwargs_of(config)
+    if p["pushed_episodes"]:
+        pushed = ensure_pushed(scenario, p["pushed_episodes"], p["push_sigma"], env_kwargs, p["seed"], progress)
+        datasets.append(load_demos(pushed, episodes=p["pushed_episodes"]))
+    rounds: list[dict[str, Any]] = []
+    best = None
+    for r in range(p["dagger_rounds"] + 1):
+        data = concat_datasets(datasets)
+        prior = fit_prior(config, data, device, progress, desc=f"prior {scenario} round {r}")
+        # the prior of this round drives; its episodes measure it and (but for the last) feed the next
+        seeds = list(range(DAGGER_SEED_BASE * (r + 1), DAGGER_SEED_BASE * (r + 1) + p["dagger_episodes"]))
+        if r < p["dagger_rounds"]:
+            episodes, results = record_labelled(scenario, PolicyBehaviour(PriorPolicy(prior)), seeds, env_kwargs,
+                                                progress=progress, desc=f"dagger round {r}")
+        else:  # measured only: no labels needed
+            results = drive(scenario, PriorPolicy(prior), seeds, env_kwargs, progress, f"prior round {r}")
+        success = float(np.mean([res.success for res in results]))
+        rounds.append({"round": r, "samples": int(data[LABELLED].sum()), "train_traffic_success": success,
+                       "val_nll": prior.fit_metrics.get("val_nll")})
+        if progress:
+            print(f"prior {scenario} round {r}: {rounds[-1]['samples']} samples, drives {success:.2f} on training traffic")
+        if best is None or success >= best[0]:  # ties: the later round, which saw more data
+            best = (success, r, prior)
+        if r < p["dagger_rounds"]:
+            datasets.append(episodes_dataset(episodes))
+    success, chosen, prior = best
+    prior.fit_metrics = {**prior.fit_metrics, "rounds": rounds, "chosen_round": chosen,
+                         "train_traffic_success": success}
+    return prior
+
+
+@contextmanager
+def scenario_lock(scenario: str):
+    """Held while a process records demonstrations or fits a prior of `scenario`: parallel runs of one
+    scenario wait for the first to build them instead of building them twice."""
+    import fcntl
+
+    path = DATA_DIR / scenario / ".lock"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "w") as fh:
+        fcntl.flock(fh, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(fh, fcntl.LOCK_UN)
+
+
+def drive(scenario: str, policy, seeds: list[int], env_kwargs: dict, progress: bool, desc: str) -> list:
+    """EpisodeResults of `policy` driving the training-traffic episodes of `seeds`, in this process."""
+    from tqdm import tqdm
+
+    from dgmrl_sumo.envs.driving_env import DrivingEnv
+    from dgmrl_sumo.rollout import run_episode
+
+    env = DrivingEnv(scenario, split="train", **env_kwargs)
+    return [run_episode(env, policy, seed) for seed in tqdm(seeds, desc=desc, disable=not progress, unit="ep")]
+
+
+def ensure_prior(config: dict, device: str = "cpu", progress: bool = True) -> tuple[Any, Path, dict]:
+    """The expert prior of this config: committed, cached, or built (train_prior) and cached."""
+    check_prior_settings(config)
+    with scenario_lock(config["scenario"]):
+        return _ensure_prior(config, device, progress)
+
+
+def _ensure_prior(config: dict, device: str, progress: bool) -> tuple[Any, Path, dict]:
+    from dgmrl_sumo.agents.prior import ExpertPrior
+
+    scenario = config["scenario"]
+    demos = ensure_demos(scenario, config["prior"]["demo_episodes"], seed=config["prior"]["seed"],
+                         progress=progress)
+    key = prior_key(config, demos)
+    committed = COMMITTED_DIR / scenario / "prior.pt"
+    cached = DATA_DIR / scenario / f"prior_{key}.pt"
+    for path in (committed, cached):
+        if path.is_file():
+            prior = ExpertPrior.load(path, device=device)
+            if path == cached or prior.fit_metrics.get("key") == key:
+                return prior, path, prior.fit_metrics
+    prior = train_prior(config, device, progress)
+    prior.fit_metrics["key"] = key
+    prior.save(cached)
     if progress:
-        print(f"prior saved to {display(path)}: held-out NLL {metrics.get('val_nll', float('nan')):.3f}")
-    return prior, path, prior.fit_metrics
+        print(f"prior saved to {display(cached)}: round {prior.fit_metrics['chosen_round']} drives "
+              f"{prior.fit_metrics['train_traffic_success']:.2f} on training traffic")
+    return prior, cached, prior.fit_metrics
+
+
+def export_prior(path: Path, scenario: str) -> Path:
+    """Copy a fitted prior to checkpoints/<scenario>/prior.pt (the one a fresh clone uses)."""
+    from dgmrl_sumo.files import atomic_file
+
+    out = COMMITTED_DIR / scenario / "prior.pt"
+    with atomic_file(out) as fh:
+        fh.write(Path(path).read_bytes())
+    return out
+
+
+def check_prior_settings(config: dict) -> None:
+    """One-line errors for prior settings that would only fail after the demonstrations."""
+    p = config["prior"]
+    for key in ("demo_episodes", "members"):
+        if p[key] < 1:
+            raise UserInputError(f"prior.{key}: must be >= 1, got {p[key]!r}")
+    for key in ("dagger_rounds", "dagger_episodes", "epochs", "pushed_episodes", "push_sigma"):
+        if p[key] < 0:
+            raise UserInputError(f"prior.{key}: must be >= 0, got {p[key]!r}")
+    if p["dagger_episodes"] < 1:
+        raise UserInputError("prior.dagger_episodes: must be >= 1 (the prior's own episodes also choose the round)")

@@ -1,21 +1,29 @@
 """`make plot`: training curves as the paper's Fig. 5 (success rate over the last 20 episodes)."""
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 import numpy as np
 
-from dgmrl_sumo.files import atomic_file
+from dgmrl_sumo.files import atomic_file, check_writable
 from dgmrl_sumo.paths import PROJECT_ROOT, display
 
 GRID_POINTS = 200
 
 
 def load_curve(log_csv: Path) -> tuple[np.ndarray, np.ndarray]:
+    """(steps, success_rate_20) of a training_log.csv; a file that is not one is a UserInputError."""
     import pandas as pd
 
-    df = pd.read_csv(log_csv)
-    return df["step"].to_numpy(dtype=float), df["success_rate_20"].to_numpy(dtype=float)
+    from dgmrl_sumo.errors import UserInputError
+
+    try:
+        df = pd.read_csv(log_csv)
+        return df["step"].to_numpy(dtype=float), df["success_rate_20"].to_numpy(dtype=float)
+    except (OSError, ValueError, KeyError, pd.errors.ParserError) as exc:  # EmptyDataError is a ValueError
+        reason = f"no column {exc}" if isinstance(exc, KeyError) else str(exc).splitlines()[0]
+        raise UserInputError(f"{display(log_csv)}: not a training log ({reason})") from None
 
 
 def mean_std_on_grid(curves: list[tuple[np.ndarray, np.ndarray]], points: int = GRID_POINTS):
@@ -37,16 +45,20 @@ def plot_curves(roots: list[Path] | None = None, out_dir: Path | None = None) ->
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from dgmrl_sumo.bench import find_runs
+    from dgmrl_sumo.bench import default_roots, find_runs
     from dgmrl_sumo.errors import UserInputError
 
-    roots = roots or [PROJECT_ROOT / "runs", PROJECT_ROOT / "checkpoints"]
-    out_dir = out_dir or PROJECT_ROOT / "results"
+    roots = roots or default_roots()
+    out_dir = check_writable(out_dir or PROJECT_ROOT / "results", "--out", folder=True)
     groups: dict[str, dict[str, list]] = {}
     for ref in find_runs(roots):
         log = ref.path / "training_log.csv"
         if log.is_file():
-            steps, rate = load_curve(log)
+            try:
+                steps, rate = load_curve(log)
+            except UserInputError as exc:  # one broken log must not hide the other curves
+                print(f"plot: skipped {exc}", file=sys.stderr)
+                continue
             if len(steps):
                 groups.setdefault(ref.scenario, {}).setdefault(ref.method, []).append((steps, rate))
     if not groups:

@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from dgmrl_sumo.errors import UserInputError
-from dgmrl_sumo.files import atomic_file
+from dgmrl_sumo.files import atomic_file, check_writable
 from dgmrl_sumo.paths import display
 
 FRAME_MS = 100  # one 0.1 s simulation step per frame: real time
@@ -67,6 +67,7 @@ def render_episode(scenario: str = "left_turn", policy: str | None = "expert", r
 
     if not str(out).lower().endswith(".gif"):
         raise UserInputError(f"--out {out}: must be a .gif file")
+    check_writable(out, "--out")
     pol = _load_policy(policy, run)
     env_kwargs = dict(getattr(pol, "env_kwargs", {}) or {})
     env = DrivingEnv(scenario, split=split, max_steps=max_steps, render_mode="rgb_array", **env_kwargs)

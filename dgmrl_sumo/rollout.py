@@ -3,11 +3,14 @@ from __future__ import annotations
 
 import multiprocessing as mp
 from collections.abc import Iterator
+from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import asdict, dataclass
 from typing import Any
 
 import numpy as np
 
+from dgmrl_sumo.errors import WorkerFailed
 from dgmrl_sumo.sim.session import STEP_LENGTH_S
 
 
@@ -66,34 +69,61 @@ def run_episode(env, policy, seed: int, on_step=None) -> EpisodeResult:
 _WORKER: dict[str, Any] = {}
 
 
-def _init_worker(scenario: str, policy_spec, env_kwargs: dict) -> None:
-    import torch
-
-    torch.set_num_threads(1)
+def _make_env_and_policy(scenario: str, policy_spec, env_kwargs: dict):
+    """The (DrivingEnv, policy) pair one process runs episodes with."""
     from dgmrl_sumo.envs.driving_env import DrivingEnv
 
     policy = make_policy(policy_spec)
-    kwargs = {**env_kwargs, **getattr(policy, "env_kwargs", {})}
-    _WORKER["env"] = DrivingEnv(scenario, **kwargs)
-    _WORKER["policy"] = policy
+    return DrivingEnv(scenario, **{**env_kwargs, **getattr(policy, "env_kwargs", {})}), policy
+
+
+def _init_worker(scenario: str, policy_spec, env_kwargs: dict) -> None:
+    """Pool initializer. It never raises: a failure is kept and raised by the worker's first episode,
+    so that it reaches the parent (an initializer that raises only prints a traceback in the worker)."""
+    import torch
+
+    torch.set_num_threads(1)
+    try:
+        _WORKER["env"], _WORKER["policy"] = _make_env_and_policy(scenario, policy_spec, env_kwargs)
+    except Exception as exc:  # noqa: BLE001 - handed to the parent by _episode_in_worker
+        _WORKER["error"] = exc
 
 
 def _episode_in_worker(seed: int) -> EpisodeResult:
+    if "error" in _WORKER:
+        raise _WORKER["error"]
     return run_episode(_WORKER["env"], _WORKER["policy"], seed)
 
 
 def iter_episodes(scenario: str, policy_spec, seeds: list[int], workers: int = 2,
                   env_kwargs: dict | None = None) -> Iterator[EpisodeResult]:
-    """Episodes of `policy_spec` for each seed, in seed order; each episode depends only on its seed."""
+    """Episodes of `policy_spec` for each seed, in seed order; each episode depends only on its seed.
+
+    The policy and env are built here at once, so a bad checkpoint or option fails before any
+    episode (or progress bar); a worker that cannot start fails the iteration with its error, and
+    one that dies with WorkerFailed, never a retry.
+    """
     env_kwargs = dict(env_kwargs or {})
+    env, policy = _make_env_and_policy(scenario, policy_spec, env_kwargs)
     if workers <= 1:
-        _init_worker(scenario, policy_spec, env_kwargs)
-        for s in seeds:
-            yield _episode_in_worker(s)
-        return
-    ctx = mp.get_context("forkserver")
-    with ctx.Pool(workers, initializer=_init_worker, initargs=(scenario, policy_spec, env_kwargs)) as pool:
-        yield from pool.imap(_episode_in_worker, seeds)
+        import torch
+
+        torch.set_num_threads(1)  # as in a worker: the same actions whatever the number of workers
+        return (run_episode(env, policy, s) for s in seeds)
+    env.close()
+    return _episodes_in_workers(scenario, policy_spec, seeds, workers, env_kwargs)
+
+
+def _episodes_in_workers(scenario: str, policy_spec, seeds: list[int], workers: int,
+                         env_kwargs: dict) -> Iterator[EpisodeResult]:
+    pool = ProcessPoolExecutor(workers, mp_context=mp.get_context("forkserver"), initializer=_init_worker,
+                               initargs=(scenario, policy_spec, env_kwargs))
+    try:
+        yield from pool.map(_episode_in_worker, seeds)
+    except BrokenProcessPool:
+        raise WorkerFailed(f"{scenario}: an episode worker process died (killed, or SUMO crashed)") from None
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
 
 
 def summarise(results: list[EpisodeResult]) -> dict[str, float]:

@@ -30,11 +30,10 @@ import torch
 from dgmrl_sumo.config import dump_config, load_config, parse_set
 from dgmrl_sumo.errors import UserInputError
 from dgmrl_sumo.files import atomic_write_text
+from dgmrl_sumo.observe.graph import FEATURE_MAX_SPEED, SPEED_FEATURE
 from dgmrl_sumo.paths import PROJECT_ROOT, display
 
 LOG_COLUMNS = ["step", "episode", "return", "success", "success_rate_20", "length", "wall_s", "collision"]
-EGO_SPEED_FEATURE = 2  # node feature index of speed / 15 m/s
-SPEED_NORM = 15.0
 
 
 def resolve_device(name: str) -> str:
@@ -63,9 +62,13 @@ class TrainingLog:
     def __init__(self, path: Path, rows: list[dict] | None = None) -> None:
         self.path = path
         self.rows = list(rows or [])
+        self._write()  # the header from the start (on resume: the rows of the checkpoint)
 
     def add(self, row: dict) -> None:
         self.rows.append(row)
+        self._write()
+
+    def _write(self) -> None:
         buf = io.StringIO()
         writer = csv.DictWriter(buf, fieldnames=LOG_COLUMNS)
         writer.writeheader()
@@ -85,6 +88,7 @@ def build_agent(config: dict, obs_space, prior, device: str):
         warmup_steps=s["warmup_steps"], updates_per_step=s["updates_per_step"],
         alpha=s["alpha"] if s["use_prior"] or not auto_alpha else max(s["alpha"], 0.1),
         auto_alpha=auto_alpha, kl_target=s["kl_budget"] if s["kl_budget"] is not None else 1.0,
+        kl_in_value=s.get("kl_in_value", True),  # configs saved before the setting existed
         hidden=tuple(s["hidden"]), min_std=s["min_std"], actor_encoder=s["actor_encoder"],
         grad_clip=s["grad_clip"], seed=config["seed"],
     )
@@ -133,6 +137,8 @@ class BaseTrainer:
                       "radius": c["env"]["radius"], "tau": c["env"]["tau"]}
         if c["env"]["density"]:
             env_kwargs["density"] = c["env"]["density"]
+        if c["env"].get("max_steps"):
+            env_kwargs["max_steps"] = c["env"]["max_steps"]
         return SumoVectorEnv(env_kwargs, c["n_envs"])
 
     def _setup(self) -> None:
@@ -162,12 +168,12 @@ class BaseTrainer:
         self.ep_length = np.zeros(n, dtype=np.int64)
         self.ep_seed = [0] * n
         self.ep_actions: list[list[np.ndarray]] = [[] for _ in range(n)]
-        self.log = TrainingLog(self.run_dir / "training_log.csv")
         # written on resume too: a resumed run may have been given a new total_steps
         atomic_write_text(self.run_dir / "config.yaml", dump_config(c))
         if self.resume:
-            self._load_checkpoint()
+            self._load_checkpoint()  # the log too
         else:
+            self.log = TrainingLog(self.run_dir / "training_log.csv")
             obs, info = self.venv.reset(seed=c["seed"])
             self.ep_seed = [ri["episode_seed"] for ri in info["reset_info"]]
             self.obs = obs
@@ -248,7 +254,7 @@ class BaseTrainer:
         bonus = float(self.config["env"]["speed_bonus"])
         if not bonus:
             return rewards
-        speed = next_obs["node_features"][:, -1, 0, EGO_SPEED_FEATURE] * SPEED_NORM
+        speed = next_obs["node_features"][:, -1, 0, SPEED_FEATURE] * FEATURE_MAX_SPEED
         return rewards + bonus * speed / 10.0
 
     @staticmethod
@@ -437,23 +443,27 @@ def config_from_args(args) -> tuple[dict, Path]:
     from dgmrl_sumo.scenarios.catalogue import get_scenario
 
     get_scenario(config["scenario"])
-    if config["n_envs"] < 1 or config["total_steps"] < 1:
-        raise UserInputError("n_envs and total_steps: must be >= 1")
+    for key in ("n_envs", "total_steps"):
+        if config[key] < 1:
+            raise UserInputError(f"{key}: must be >= 1, got {config[key]!r}")
     run_dir = Path(args.out) if args.out else default_run_dir(config)
     if (run_dir / "checkpoints" / "last.pt").exists():
         raise UserInputError(f"{display(run_dir)}: already holds a run (pass --resume / RESUME=1, or another --out)")
     return config, run_dir
 
 
-def main_train(args) -> int:
-    config, run_dir = config_from_args(args)
+def make_trainer(config: dict, run_dir: Path, resume: bool = False, progress: bool = True) -> BaseTrainer:
+    """The trainer of a config's family: Trainer (sac_kl) or PPOTrainer (ppo, gail)."""
     if config["family"] == "ppo":
         from dgmrl_sumo.agents.ppo_trainer import PPOTrainer
 
-        trainer = PPOTrainer(config, run_dir, resume=args.resume, progress=not args.quiet)
-    else:
-        trainer = Trainer(config, run_dir, resume=args.resume, progress=not args.quiet)
-    result = trainer.run()
+        return PPOTrainer(config, run_dir, resume=resume, progress=progress)
+    return Trainer(config, run_dir, resume=resume, progress=progress)
+
+
+def main_train(args) -> int:
+    config, run_dir = config_from_args(args)
+    result = make_trainer(config, run_dir, resume=args.resume, progress=not args.quiet).run()
     print(f"run saved in {display(run_dir)}: {result['steps']} steps, {result['episodes']} episodes, "
           f"success rate (last {config['log']['window']}) {result['success_rate_20']:.2f}")
     return 0

@@ -13,6 +13,7 @@ env:
   n_nodes: 10
   radius: 40.0
   tau: 10.0
+  max_steps: null         # training episodes' step cap; null: the scenario's (evaluation always uses the scenario's)
   speed_bonus: 0.0        # reward shaping used by the EPRL code's baselines only (per step, x speed/10)
 encoder:
   modalities: both        # both | image | graph | kinematic
@@ -36,19 +37,37 @@ sac:
   actor_encoder: detached  # detached: the actor reads the critic's encoder features; separate: its own
   alpha: 0.002            # KL weight (EPRL's "value penalty" with fixed alpha)
   kl_budget: null         # a number: tune alpha so that KL(pi || prior) stays near it
+  kl_in_value: true       # the KL in V's target (the paper's value penalty); false: actor only (EPRL's tuned variant)
   use_prior: true         # false: plain SAC with entropy regularisation
   auto_entropy: true      # plain SAC only: tune alpha to a target entropy
   min_std: 0.01
   grad_clip: null
-prior:
+prior:                    # the expert prior: one per scenario, shared by every KL method and seed
   members: 5              # K ensemble members (paper eqs. 11-12)
-  epochs: 100
-  batch_size: 32
+  epochs: 8               # per round: closed-loop driving, not held-out NLL, decides (see BENCHMARKS.md)
+  batch_size: 64
   lr: 3.0e-4
-  label_noise: 0.1
-  demo_episodes: 40
+  label_noise: 0.02       # EPRL: N(0, 0.1 m/s) on the speed label, clipped to the action box
+  demo_episodes: 40       # successful expert episodes on training traffic (exactly this many)
+  pushed_episodes: 40     # DART: expert episodes pushed off its speed now and then (recovery states)
+  push_sigma: 2.0         # m/s, std of a push's speed offset (a push lasts 1 s, one per ~3 s)
+  dagger_rounds: 0        # DAgger: the prior drives, SUMO's driver labels what it visits, refit (off: see BENCHMARKS.md)
+  dagger_episodes: 20     # episodes the prior drives per round (they measure it, and choose the best round)
   hidden: [256, 256]
   min_std: 0.1            # EPRL: softplus std + 0.1 per member
+  mean_head: linear       # linear (EPRL) | tanh
+  seed: 0                 # the prior's own seed (shared by runs of every seed)
+  encoder:                # the prior's scene encoder (independent of the policy's `encoder`)
+    modalities: both
+    graph_encoder: gcn
+    fusion: attention
+    cnn_channels: [16, 64, 128, 256]
+    image_dim: 128
+    graph_hidden: 64
+    graph_layers: 2
+    attention_heads: 4
+    lstm_hidden: 64
+    feature_norm: true
 ppo:                      # family ppo (PPO, GAIL); EPRL-code / CleanRL-style defaults
   lr: 3.0e-4
   rollout_steps: 1024     # env steps per env between updates (a rollout = rollout_steps x n_envs)

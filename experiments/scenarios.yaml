@@ -9,8 +9,9 @@
 #   ego.warmup_s   [min, max]: seconds of background traffic before the ego enters, drawn per episode
 #   goal           the ego succeeds when it is on goal.edge at lane position >= goal.pos (m)
 #   max_steps      step cap (0.1 s steps); the episode is truncated there
-#   seeds          SUMO traffic seeds [lo, hi) (hi excluded): training draws from train, evaluation
-#                  from the held-out test range; the two must not overlap
+#   seeds          SUMO traffic seeds [lo, hi) (hi excluded): training draws from train at random;
+#                  test episode i (reset seed i) uses test seed lo + i mod (hi - lo), so 200 test
+#                  episodes see 200 distinct held-out traffic seeds; the two ranges must not overlap
 scenarios:
   left_turn:
     description: "Unsignalised T-intersection: turn left from the main road across oncoming traffic"
@@ -28,7 +29,7 @@ scenarios:
       warmup_s: [20.0, 40.0]
     goal: {edge: north_out, pos: 30.0}
     max_steps: 400
-    seeds: {train: [0, 20], test: [1000, 1050]}
+    seeds: {train: [0, 1000], test: [1000, 1200]}
   roundabout_easy:
     description: "Roundabout, enter from the south and take the first exit (east), low traffic"
     net: networks/roundabout.net.xml
@@ -45,7 +46,7 @@ scenarios:
       warmup_s: [30.0, 60.0]
     goal: {edge: east_out, pos: 30.0}
     max_steps: 600
-    seeds: {train: [0, 20], test: [1000, 1050]}
+    seeds: {train: [0, 1000], test: [1000, 1200]}
   roundabout_medium:
     description: "Roundabout, enter from the south and take the second exit (north), medium traffic"
     net: networks/roundabout.net.xml
@@ -62,7 +63,7 @@ scenarios:
       warmup_s: [30.0, 60.0]
     goal: {edge: north_out, pos: 30.0}
     max_steps: 600
-    seeds: {train: [0, 20], test: [1000, 1050]}
+    seeds: {train: [0, 1000], test: [1000, 1200]}
   roundabout_hard:
     description: "Roundabout, enter from the south and take the third exit (west), high traffic"
     net: networks/roundabout.net.xml
@@ -79,4 +80,4 @@ scenarios:
       warmup_s: [30.0, 60.0]
     goal: {edge: west_out, pos: 30.0}
     max_steps: 600
-    seeds: {train: [0, 20], test: [1000, 1050]}
+    seeds: {train: [0, 1000], test: [1000, 1200]}

@@ -121,3 +121,34 @@ def test_members_have_own_seeds_and_bad_inputs(tmp_path):
     bad.write_bytes(b"not a checkpoint")
     with pytest.raises(UserInputError, match="bad.pt"):
         ExpertPrior.load(bad)
+
+
+def test_mean_heads_linear_residual_and_old_tanh_files(tmp_path):
+    """linear reaches the box's edge (most expert labels sit there); residual adds the ego's current
+    speed; a file saved before mean_head existed keeps its tanh means."""
+    rng = np.random.default_rng(0)
+    obs = synthetic(8, rng, 0.0, 1.0)
+    obs["node_features"][:, -1, 0, 2] = np.linspace(0.0, 2 / 3, 8)  # speed feature: 0 .. 10 m/s
+    nets = {}
+    for head in ("linear", "residual", "tanh"):
+        prior = ExpertPrior(SPACE, 2, ENC, PriorConfig(k=1, hidden=(8,), mean_head=head))
+        with torch.no_grad():
+            out = prior.members[0].head.out
+            out.weight.zero_()
+            out.bias.copy_(torch.tensor([3.0, 0.0, 0.0, 0.0]))  # mean (3, 0) before any bound
+        nets[head] = prior
+    mean = {h: p.distribution(obs)[0].numpy() for h, p in nets.items()}
+    np.testing.assert_allclose(mean["linear"][:, 0], 3.0)
+    np.testing.assert_allclose(mean["tanh"][:, 0], np.tanh(3.0), rtol=1e-6)
+    # residual: current speed 0 .. 10 m/s is action -1 .. 1, plus the head's 3
+    np.testing.assert_allclose(mean["residual"][:, 0], np.linspace(-1, 1, 8) + 3.0, rtol=1e-5)
+    np.testing.assert_allclose(nets["linear"].act(obs)[:, 0], 1.0)  # acting clips to the box
+    # files from before mean_head: tanh
+    path = tmp_path / "old.pt"
+    nets["tanh"].save(path)
+    ck = torch.load(path, weights_only=True)
+    ck["config"].pop("mean_head")
+    torch.save(ck, path)
+    np.testing.assert_allclose(ExpertPrior.load(path).distribution(obs)[0].numpy(), mean["tanh"], rtol=1e-6)
+    with pytest.raises(UserInputError, match="prior.mean_head"):
+        PriorConfig(mean_head="sigmoid")

@@ -196,12 +196,14 @@ def test_update_from_replay_buffer():
     assert np.isfinite(list(out.values())).all()
 
 
-def test_reported_losses_are_the_paper_equations():
-    """q/v/actor losses of one update equal eqs. 13, 18 and 19 written out by hand."""
+@pytest.mark.parametrize("kl_in_value", [True, False])
+def test_reported_losses_are_the_paper_equations(kl_in_value):
+    """q/v/actor losses of one update equal eqs. 13, 18 and 19 written out by hand (without the KL
+    in V's target for EPRL's tuned variant)."""
     torch.manual_seed(0)
     prior = tiny_prior()
     agent = SACKL(SPACE, 2, tiny_enc(modalities="graph", graph_encoder="gcn"),
-                  SACKLConfig(hidden=(16,), alpha=0.5, min_std=0.3), prior=prior)
+                  SACKLConfig(hidden=(16,), alpha=0.5, min_std=0.3, kl_in_value=kl_in_value), prior=prior)
     batch = fixed_batch(4)
     with torch.no_grad():
         for p in agent.v_target.parameters():  # make V_target differ from V
@@ -217,7 +219,7 @@ def test_reported_losses_are_the_paper_equations():
         pm, ps = prior.distribution(batch.obs)
         kl = kl_diag_gaussians(mean, std, pm, ps)
         qmin = torch.min(agent.q1(feat, a), agent.q2(feat, a))
-        v_loss = 0.5 * ((agent.v(feat) - (qmin - 0.5 * kl)) ** 2).mean()
+        v_loss = 0.5 * ((agent.v(feat) - (qmin - 0.5 * kl * kl_in_value)) ** 2).mean()
         actor_loss = (0.5 * kl - qmin).mean()
     torch.manual_seed(7)
     out = agent.update(batch)

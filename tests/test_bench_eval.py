@@ -86,8 +86,9 @@ def test_bench_over_fabricated_runs(tmp_path, monkeypatch):
     assert by_key[("dgmrl", "left_turn")]["success_rate"] == pytest.approx(0.5)
     assert by_key[("dgmrl", "left_turn")]["seeds"] == 2
     csv_text = (tmp_path / "results" / "bench.csv").read_text()
-    assert csv_text.splitlines()[0] == ("method,scenario,episodes,success_rate,ci_low,ci_high,collision_rate,"
-                                        "timeout_rate,mean_time_to_goal_s,seeds")
+    assert csv_text.splitlines()[0] == ("method,scenario,episodes,success_rate,success_std,ci_low,ci_high,"
+                                        "collision_rate,timeout_rate,mean_time_to_goal_s,seeds,"
+                                        "iqm,iqm_ci_low,iqm_ci_high")
     md = (tmp_path / "results" / "bench.md").read_text()
     assert "| DGMRL | 0.500" in md and "not trained" in md and "make train SCEN=left_turn ALGO=eprl" in md
     assert "SMARTS" in md and "0.965" in md  # the paper's figures, labelled

@@ -114,15 +114,18 @@ def test_bev_and_graph_of_a_vehicle_placed_8m_ahead():
     ego = np.array(centres[EGO_ID])
     others = sorted((math.dist(centres[v], ego), v) for v in centres if v != EGO_ID)
     chosen = [EGO_ID] + [v for d, v in others if d <= 40.0][:9]
-    n = len(chosen)
-    np.testing.assert_array_equal(mask, [1.0] * n + [0.0] * (10 - n))
+    # slots follow vehicle identity (GraphBuilder.slots): put them back in the order of `chosen`
+    slot_of = {EGO_ID: 0, **env.graph_builder.slots()}
+    assert set(slot_of) == set(chosen)
+    order = np.array([slot_of[v] for v in chosen])
+    np.testing.assert_array_equal(np.flatnonzero(mask), np.sort(order))
     pts = np.array([centres[v] for v in chosen])
     d = np.linalg.norm(pts[:, None] - pts[None], axis=-1)
     expected = np.exp(-d / 10.0)
     np.fill_diagonal(expected, 0.0)
-    np.testing.assert_allclose(adj[:n, :n], expected, rtol=1e-4, atol=1e-6)
-    assert not adj[n:].any() and not adj[:, n:].any()
-    np.testing.assert_allclose(feats[:n, 6], np.minimum(d[0] / 40.0, 1.0), atol=1e-5)
+    np.testing.assert_allclose(adj[np.ix_(order, order)], expected, rtol=1e-4, atol=1e-6)
+    assert adj.sum() == pytest.approx(expected.sum(), rel=1e-5)  # nothing outside the real slots
+    np.testing.assert_allclose(feats[order, 6], np.minimum(d[0] / 40.0, 1.0), atol=1e-5)
 
 
 # --------------------------------------------------------------------------------- collisions

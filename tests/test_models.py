@@ -247,6 +247,30 @@ def test_permuting_non_ego_nodes(variant):
     torch.testing.assert_close(ph, h[:, perm], atol=ATOL, rtol=1e-5)  # equivariance
 
 
+def permute_nodes_per_step(obs, perms):
+    """Reorder node slots with a different permutation at each of the T steps."""
+    out = {k: v.clone() for k, v in obs.items()}
+    for t, perm in enumerate(perms):
+        out["node_features"][:, t] = obs["node_features"][:, t][:, perm]
+        out["adjacency"][:, t] = obs["adjacency"][:, t][:, perm][:, :, perm]
+        out["node_mask"][:, t] = obs["node_mask"][:, t][:, perm]
+    return out
+
+
+def test_stc_dgnn_is_invariant_to_slot_order_per_step():
+    """Slots follow vehicle identity (the env) instead of nearest-first order at every step: the two
+    layouts differ by a different permutation per snapshot, which STC-DGNN must not notice."""
+    enc = encoder_for(("both", "stc_dgnn", "attention"))
+    obs = make_obs()
+    g = torch.Generator().manual_seed(5)
+    perms = [torch.cat([torch.zeros(1, dtype=torch.long), 1 + torch.randperm(N - 1, generator=g)]) for _ in range(T)]
+    with torch.no_grad():
+        torch.testing.assert_close(enc(permute_nodes_per_step(obs, perms)), enc(obs), atol=ATOL, rtol=1e-5)
+        # the recurrent ablation does see a per-step reordering (the check above is not vacuous)
+        gru = encoder_for(("both", "gcn_gru", "attention"))
+        assert not torch.allclose(gru(permute_nodes_per_step(obs, perms)), gru(obs), atol=ATOL)
+
+
 def test_permutation_sanity_check_can_fail():
     """The kinematic baseline is order dependent by design: the comparison above is not vacuous."""
     enc = encoder_for(("kinematic", "stc_dgnn", "attention"))

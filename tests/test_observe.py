@@ -454,3 +454,53 @@ def test_history_of_graph_snapshots():
     assert not adj[:4].any()
     latest = h.latest()
     assert isinstance(latest, tuple) and latest[2][1] == 1.0
+
+
+def _vehicles_at(dists):
+    """States of vehicles straight ahead of an ego at the origin heading east, at these distances."""
+    return np.array([[d, 0.0, 0.0, 1.0, 0.0] for d in dists], dtype=float).reshape(-1, 5)
+
+
+def test_graph_slots_follow_vehicle_identity():
+    g = GraphBuilder(n_nodes=4, radius=40.0)
+    ego = np.zeros(5)
+    g.reset_slots()
+    feats, _, mask = g.snapshot(ego, _vehicles_at([20.0, 10.0]), ids=["a", "b"])
+    # the first snapshot is nearest first: b (10 m) in slot 1, a (20 m) in slot 2
+    np.testing.assert_allclose(feats[1:3, 6] * 40, [10.0, 20.0], atol=1e-4)
+    np.testing.assert_array_equal(mask, [1, 1, 1, 0])
+    # a overtakes b and a newcomer c arrives nearest of all: a and b keep their slots, c takes slot 3
+    feats, adj, mask = g.snapshot(ego, _vehicles_at([5.0, 15.0, 3.0]), ids=["a", "b", "c"])
+    np.testing.assert_allclose(feats[1:4, 6] * 40, [15.0, 5.0, 3.0], atol=1e-4)
+    # b leaves: its slot is padding between real nodes; a and c stay where they were
+    feats, adj, mask = g.snapshot(ego, _vehicles_at([6.0, 4.0]), ids=["a", "c"])
+    np.testing.assert_array_equal(mask, [1, 0, 1, 1])
+    assert not feats[1].any() and not adj[1].any() and not adj[:, 1].any()
+    np.testing.assert_allclose(feats[2:4, 6] * 40, [6.0, 4.0], atol=1e-4)
+    np.testing.assert_allclose(adj[2, 3], math.exp(-0.2), rtol=1e-6)
+    # a newcomer takes the freed slot; with more vehicles than slots the farthest is left out
+    feats, _, mask = g.snapshot(ego, _vehicles_at([7.0, 5.0, 2.0, 30.0]), ids=["a", "c", "d", "e"])
+    np.testing.assert_allclose(feats[1:4, 6] * 40, [2.0, 7.0, 5.0], atol=1e-4)
+    # a new episode forgets every slot: nearest first again
+    g.reset_slots()
+    feats, _, _ = g.snapshot(ego, _vehicles_at([7.0, 5.0]), ids=["a", "c"])
+    np.testing.assert_allclose(feats[1:3, 6] * 40, [5.0, 7.0], atol=1e-4)
+
+
+def test_graph_slots_hold_the_same_values_as_nearest_first():
+    """Identity slots only move rows and columns: the set of node rows and the graph are unchanged."""
+    rng = np.random.default_rng(1)
+    ego = np.array([3.0, -2.0, 0.4, 5.0, 1.0])
+    others = np.column_stack([rng.uniform(-30, 30, (9, 2)), rng.uniform(-3, 3, 9), rng.uniform(0, 10, 9),
+                              rng.uniform(-2, 2, 9)])
+    ids = [f"v{i}" for i in range(9)]
+    near = GraphBuilder(n_nodes=6).snapshot(ego, others)
+    g = GraphBuilder(n_nodes=6)
+    g.snapshot(ego, others[::-1], ids=ids)  # the same vehicles elsewhere a step before
+    slotted = g.snapshot(ego, others, ids=ids)  # second snapshot: slots from the first one
+    feats, adj, mask = slotted
+    perm = np.argsort(np.where(mask > 0, feats[:, 6], 2.0), kind="stable")  # back to nearest first
+    np.testing.assert_allclose(feats[perm], near[0], rtol=1e-6)
+    np.testing.assert_allclose(adj[np.ix_(perm, perm)], near[1], rtol=1e-6)
+    np.testing.assert_array_equal(mask[perm], near[2])
+    assert not np.array_equal(feats, near[0])  # the slots did move

@@ -16,10 +16,12 @@ from dgmrl_sumo.train import LOG_COLUMNS, Trainer, config_from_args
 ALGOS = ["dgmrl", "eprl", "sac_lstm", "ppo", "gail", "dgmrl_gcn", "dgmrl_gcn_gru", "dgmrl_concat"]
 STEPS = 200
 TINY = ["encoder.cnn_channels=[4,8,8,8]", "encoder.image_dim=16", "encoder.graph_hidden=8",
-        "encoder.attention_heads=2", "encoder.lstm_hidden=8", "torch_threads=1", "n_envs=1",
+        "encoder.attention_heads=2", "encoder.lstm_hidden=8", "torch_threads=1", "n_envs=1", "env.max_steps=100",
         "log.checkpoint_every=100",
         "sac.warmup_steps=150", "sac.batch_size=8", "sac.hidden=[32,32]", "sac.buffer_size=1000",
         "prior.members=2", "prior.epochs=1", "prior.demo_episodes=2", "prior.hidden=[16]",
+        "prior.dagger_rounds=1", "prior.dagger_episodes=1", "prior.pushed_episodes=1", "prior.encoder.cnn_channels=[4,8,8,8]",
+        "prior.encoder.image_dim=16", "prior.encoder.graph_hidden=8", "prior.encoder.attention_heads=2",
         "ppo.rollout_steps=64", "ppo.minibatch_size=32", "ppo.epochs=2", "ppo.hidden=[16]",
         "gail.demo_episodes=2", "gail.minibatch_size=32", "gail.disc_epochs=1", "gail.hidden=[16]"]
 ENCODERS = {"dgmrl": ("both", "stc_dgnn", "attention"), "eprl": ("image",), "sac_lstm": ("kinematic",),
@@ -91,17 +93,21 @@ def test_method_trains_and_its_checkpoint_acts_the_same(algo, tmp_path, tmp_data
 
 
 def test_evaluate_a_trained_run_twice_gives_the_same_eval_csv(tmp_data, tmp_path):
-    """evaluate --run DIR on held-out traffic: same checkpoint and seeds, same eval.csv (any workers)."""
-    from dgmrl_sumo.evaluate import evaluate_run
+    """evaluate --run DIR on held-out traffic: same checkpoint and seeds, same stored eval.csv (any
+    workers), and nothing written into the run folder."""
+    from dgmrl_sumo.evaluate import evaluate_run, run_eval_key
+    from dgmrl_sumo.scenarios.catalogue import get_scenario
 
-    run = tmp_path / "run"
+    run, store = tmp_path / "run", tmp_path / "store"
     run_trainer("eprl", run, STEPS)
-    first, _ = evaluate_run(run, episodes=3, workers=1, progress=False, reuse=False)
-    text = (run / "eval.csv").read_text()
-    second, _ = evaluate_run(run, episodes=3, workers=2, progress=False, reuse=False)
-    assert (run / "eval.csv").read_text() == text
+    stored = run_eval_key(run)[0].store_files(store)[0]
+    first, config = evaluate_run(run, episodes=3, workers=1, progress=False, reuse=False, store_dir=store)
+    text = stored.read_text()
+    second, _ = evaluate_run(run, episodes=3, workers=2, progress=False, reuse=False, store_dir=store)
+    assert stored.read_text() == text and not (run / "eval.csv").exists()
     assert text.splitlines()[0] == "seed,traffic_seed,success,collision,timeout,return,length,time_to_goal_s"
-    assert len(text.splitlines()) == 4 and all(1000 <= r.traffic_seed < 1050 for r in first)
+    lo, hi = get_scenario(config["scenario"]).seed_range("test")
+    assert len(text.splitlines()) == 4 and all(lo <= r.traffic_seed < hi for r in first)
 
 
 def test_exported_run_acts_like_the_original(tmp_data, tmp_path):

@@ -14,6 +14,7 @@ from torch import nn
 from dgmrl_sumo.agents.buffer import space_spec
 from dgmrl_sumo.errors import UserInputError
 from dgmrl_sumo.files import atomic_file
+from dgmrl_sumo.paths import display
 
 DEFAULT_N_NODES, DEFAULT_NODE_FEATURES = 10, 8
 
@@ -88,12 +89,24 @@ def load_checkpoint(path: str | os.PathLike, device: torch.device | str = "cpu")
     unreadable file is a UserInputError."""
     path = Path(path)
     if not path.is_file():
-        raise UserInputError(f"{path}: no such file")
+        raise UserInputError(f"{display(path)}: no such file")
     try:
         with torch.serialization.safe_globals(_numpy_safe_globals()):
             return torch.load(path, map_location=device, weights_only=True)
     except Exception as e:  # noqa: BLE001 - any unpickling failure means a bad file
-        raise UserInputError(f"{path}: not a readable checkpoint ({type(e).__name__}: {e})") from e
+        raise UserInputError(f"{display(path)}: cannot be read as a checkpoint ({_why_unreadable(path, e)})") from e
+
+
+def _why_unreadable(path: Path, error: Exception) -> str:
+    """A short reason for torch.load's failure (its own message is a page of advice)."""
+    import pickle
+    import zipfile
+
+    if not zipfile.is_zipfile(path):
+        return "damaged or truncated, or not a torch file"
+    if isinstance(error, pickle.UnpicklingError):
+        return "it holds Python objects other than tensors and plain data, which are not loaded"
+    return f"damaged torch file: {str(error).split('.')[0]}"
 
 
 @torch.no_grad()

@@ -78,13 +78,20 @@ def load_policy(run: str | Path | None = None, checkpoint: str | Path | None = N
     ck = load_checkpoint(checkpoint)
     if not isinstance(ck, dict) or "config" not in ck or "agent" not in ck:
         raise UserInputError(f"{display(checkpoint)}: not a dgmrl_sumo training checkpoint")
+    try:
+        return AgentPolicy(_agent_of(ck, checkpoint.parent.parent, device), ck["config"], checkpoint)
+    except (KeyError, TypeError, ValueError, RuntimeError) as exc:  # e.g. weights that do not fit the config
+        reason = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise UserInputError(f"{display(checkpoint)}: its networks do not match its config ({reason[:160]})") from None
+
+
+def _agent_of(ck: dict, run_dir: Path, device: str):
+    """The agent a training checkpoint describes, with its weights, in eval mode."""
     config = ck["config"]
-    run_dir = checkpoint.parent.parent
     if config.get("family") == "ppo":
         from dgmrl_sumo.agents.ppo import load_ppo_agent
 
-        agent = load_ppo_agent(ck, device)
-        return AgentPolicy(agent, config, checkpoint)
+        return load_ppo_agent(ck, device)
     from dgmrl_sumo.agents.common import plain_to_spec
     from dgmrl_sumo.train import build_agent
 
@@ -99,7 +106,7 @@ def load_policy(run: str | Path | None = None, checkpoint: str | Path | None = N
     agent = build_agent(config, plain_to_spec(ck["agent"]["obs_spec"]), prior_obj, device)
     agent.load_state_dict(ck["agent"])
     agent.eval()
-    return AgentPolicy(agent, config, checkpoint)
+    return agent
 
 
 def export_run(run: str | Path, out: str | Path, checkpoint: str = "best.pt") -> Path:
@@ -125,7 +132,8 @@ def export_run(run: str | Path, out: str | Path, checkpoint: str = "best.pt") ->
     slim["agent"] = agent_sd
     (out / "checkpoints").mkdir(parents=True, exist_ok=True)
     for name in ("config.yaml", "training_log.csv", "prior.pt"):
-        if (run / name).is_file():
-            shutil.copyfile(run / name, out / name)
+        src, dst = run / name, out / name
+        if src.is_file() and not (dst.exists() and dst.samefile(src)):  # out may be run itself
+            shutil.copyfile(src, dst)
     atomic_torch_save(slim, out / "checkpoints" / checkpoint)
     return out

@@ -55,10 +55,11 @@ class PPOTrainer(BaseTrainer):
         cfg = GAILConfig.from_dict(c["gail"], seed=int(c["seed"]))
         run_demos = self.run_dir / DEMOS_FILE
         if not run_demos.is_file():
-            path = pipeline.ensure_demos(c["scenario"], cfg.demo_episodes, seed=c["seed"], progress=self.progress)
+            with pipeline.scenario_lock(c["scenario"]):
+                path = pipeline.ensure_demos(c["scenario"], cfg.demo_episodes, seed=c["seed"], progress=self.progress)
             shutil.copyfile(path, run_demos)
         disc = GAILDiscriminator(space, 2, EncoderConfig.from_dict(c["encoder"]), cfg, device=self.device)
-        data = load_demos(run_demos)
+        data = load_demos(run_demos, episodes=cfg.demo_episodes)
         disc.set_expert({k: data[k] for k in (*disc.obs_keys, "actions")})
         return disc
 

@@ -30,11 +30,14 @@ from dgmrl_sumo.agents.common import (
 )
 from dgmrl_sumo.agents.distributions import gaussian_nll, mixture_moments
 from dgmrl_sumo.config_section import ConfigSection
+from dgmrl_sumo.envs.driving_env import MAX_SPEED
 from dgmrl_sumo.errors import UserInputError
 from dgmrl_sumo.models import EncoderConfig, build_encoder
 from dgmrl_sumo.models.heads import GaussianPolicyHead
+from dgmrl_sumo.observe.graph import FEATURE_MAX_SPEED, SPEED_FEATURE
 
 FORMAT = "dgmrl_sumo.prior/1"
+MEAN_HEADS = ("linear", "tanh", "residual")
 
 
 @dataclass
@@ -47,9 +50,12 @@ class PriorConfig(ConfigSection):
     lr: float = 3e-4
     batch_size: int = 32
     epochs: int = 100
-    label_noise: float = 0.1
+    label_noise: float = 0.02  # EPRL: N(0, 0.1 m/s) on the speed, 0.02 in the normalised action
     min_std: float = 0.1  # EPRL: softplus std + 0.1 per member
     hidden: tuple[int, ...] = (256, 256)
+    # "linear" (EPRL); "residual": linear + the ego's current speed, so that the head learns the
+    # change of speed; "tanh" (priors saved before this setting existed)
+    mean_head: str = "linear"
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -59,6 +65,8 @@ class PriorConfig(ConfigSection):
                 raise UserInputError(f"prior.{name}: must be >= 1, got {getattr(self, name)!r}")
         if self.epochs < 0 or self.lr <= 0 or self.label_noise < 0 or self.min_std < 0:
             raise UserInputError("prior: epochs, label_noise, min_std must be >= 0 and lr > 0")
+        if self.mean_head not in MEAN_HEADS:
+            raise UserInputError(f"prior.mean_head: unknown value {self.mean_head!r} (choose from {', '.join(MEAN_HEADS)})")
 
 
 class PriorMember(nn.Module):
@@ -68,10 +76,25 @@ class PriorMember(nn.Module):
         super().__init__()
         f_dim, n_nodes = graph_dims(spec)
         self.encoder = build_encoder(enc_cfg, f_dim, n_nodes)
-        self.head = GaussianPolicyHead(self.encoder.out_dim, act_dim, cfg.hidden, cfg.min_std)
+        self.head = GaussianPolicyHead(self.encoder.out_dim, act_dim, cfg.hidden, cfg.min_std,
+                                       bounded_mean=cfg.mean_head == "tanh")
+
+        self.residual = cfg.mean_head == "residual"
+        self.obs_keys = tuple(sorted({*self.encoder.obs_keys, *(("node_features",) if self.residual else ())}))
 
     def forward(self, obs: Mapping[str, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:
-        return self.head(self.encoder(obs))
+        mean, std = self.head(self.encoder(obs))
+        if self.residual:
+            mean = mean + current_action(obs["node_features"], mean.shape[-1])
+        return mean, std
+
+
+def current_action(node_features: torch.Tensor, act_dim: int) -> torch.Tensor:
+    """The action that asks for the ego's current speed and keeps its lane, (B, act_dim)."""
+    speed = node_features[:, -1, 0, SPEED_FEATURE].float() * FEATURE_MAX_SPEED
+    base = torch.zeros(speed.shape[0], act_dim, dtype=speed.dtype, device=speed.device)
+    base[:, 0] = speed * (2.0 / MAX_SPEED) - 1.0
+    return base
 
 
 class ExpertPrior(nn.Module):
@@ -99,7 +122,7 @@ class ExpertPrior(nn.Module):
                 torch.manual_seed(self._member_seed(i))
                 members.append(PriorMember(self.encoder_cfg, self.spec, self.act_dim, self.cfg))
         self.members = nn.ModuleList(members)
-        self.obs_keys = tuple(self.members[0].encoder.obs_keys)
+        self.obs_keys = self.members[0].obs_keys
         self.fit_metrics: dict[str, Any] = {}
         self.to(self.device)
 
@@ -214,7 +237,8 @@ class ExpertPrior(nn.Module):
                     a = data["actions"][j]
                     noise = torch.randn(a.shape, generator=gen).to(self.device)
                     mean, std = member(obs)
-                    loss = gaussian_nll(a + self.cfg.label_noise * noise, mean, std).mean()
+                    noisy = (a + self.cfg.label_noise * noise).clamp(-1.0, 1.0)  # labels stay valid actions
+                    loss = gaussian_nll(noisy, mean, std).mean()
                     opt.zero_grad(set_to_none=True)
                     loss.backward()
                     opt.step()
@@ -255,8 +279,9 @@ class ExpertPrior(nn.Module):
         ck = load_checkpoint(path)
         if not isinstance(ck, dict) or ck.get("format") != FORMAT:
             raise UserInputError(f"{path}: not an expert-prior file (format {FORMAT})")
+        config = {"mean_head": "tanh", **ck["config"]}  # files from before mean_head: tanh means
         prior = cls(ck["obs_spec"], ck["act_dim"], EncoderConfig.from_dict(ck["encoder"]),
-                    PriorConfig(**ck["config"]), device)
+                    PriorConfig(**config), device)
         for m, sd in zip(prior.members, ck["members"]):
             m.load_state_dict(sd)
         prior.fit_metrics = ck.get("fit_metrics", {})

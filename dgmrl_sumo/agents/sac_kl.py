@@ -7,6 +7,7 @@ Losses for a batch (s, a, r, s', d) with d = terminated (truncated steps bootstr
 
     Q_i:   (Q_i(s, a) - (r + gamma (1 - d) V_target(s')))^2                       (eq. 13)
     V:     1/2 (V(s) - [min_i Q_i(s, a~pi) - alpha P(s)])^2                       (eq. 14/18)
+           (with a prior and kl_in_value=False, EPRL's tuned variant: without - alpha P(s))
     actor: alpha P(s) - min_i Q_i(s, a~pi)  (reparameterised a)                   (eq. 15/19)
 
 with P(s) = KL(pi(.|s) || prior(.|s)) in closed form between diagonal Gaussians (prior mode) or
@@ -82,6 +83,7 @@ class SACKLConfig(ConfigSection):
     kl_target: float = 1.0  # KL budget (nats per step) for auto alpha with a prior
     target_entropy: float | None = None  # entropy mode, auto alpha; None: -act_dim
     alpha_lr: float = 3e-4
+    kl_in_value: bool = True  # False: the KL regularises the actor only, V learns the task's value
     hidden: tuple[int, ...] = (256, 256)
     min_std: float = 1e-2
     squash: bool | None = None  # None: True without a prior, False with one
@@ -285,7 +287,8 @@ class SACKL:
         fd = feat.detach()
         q_pi = torch.min(self.q1(fd, a_pi), self.q2(fd, a_pi))
         set_requires_grad([self.q1, self.q2], True)
-        v_target = (q_pi - alpha * penalty).detach()
+        in_value = self.prior is None or self.cfg.kl_in_value
+        v_target = (q_pi - alpha * penalty if in_value else q_pi).detach()
         v = self.v(feat)
         v_loss = 0.5 * F.mse_loss(v, v_target)
         actor_loss = (alpha * penalty - q_pi).mean()

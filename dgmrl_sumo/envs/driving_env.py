@@ -49,6 +49,29 @@ def action_to_controls(action: np.ndarray) -> tuple[float, int]:
     return speed, lane
 
 
+def episode_traffic_seed(seed_range: tuple[int, int], split: str, seed: int | None,
+                         rng: np.random.Generator) -> int:
+    """The SUMO traffic seed of an episode: drawn from the range in training; on the test split,
+    reset seed i takes lo + i mod (hi - lo), so that test episodes 0 .. hi - lo - 1 each see their
+    own held-out traffic."""
+    lo, hi = seed_range
+    if split == "test" and seed is not None:
+        return lo + int(seed) % (hi - lo)
+    return int(rng.integers(lo, hi))
+
+
+def lane_change_between(before: tuple[str, int], after: tuple[str, int]) -> int:
+    """-1, 0 or +1: a real lane change between two (edge, lane index) readings.
+
+    Only a new lane index on the same normal edge counts: entering, crossing or leaving a junction
+    renumbers the lanes without any lane change.
+    """
+    (edge0, lane0), (edge1, lane1) = before, after
+    if edge0 != edge1 or edge1[:1] == ":":
+        return 0
+    return int(np.sign(lane1 - lane0))
+
+
 def controls_to_action(speed: float, lane_change: int) -> np.ndarray:
     """The normalised action that asks for `speed` and `lane_change` (inverse of action_to_controls)."""
     return np.array([np.clip(speed / MAX_SPEED * 2.0 - 1.0, -1.0, 1.0), float(np.sign(lane_change))], dtype=np.float32)
@@ -140,13 +163,14 @@ class DrivingEnv(gym.Env):
         self._states = None
         self._route_shape = None
         self._done = True
+        self._state_file: str | None = None
+        self._pushed_to: float | None = None
 
     # --- gymnasium API -------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
         sc = self.scenario
-        lo, hi = sc.seed_range(self.split)
-        traffic_seed = int(self.np_random.integers(lo, hi))
+        traffic_seed = episode_traffic_seed(sc.seed_range(self.split), self.split, seed, self.np_random)
         warmup_s = float(self.np_random.uniform(*sc.ego.warmup_s))
         sim = _session()
         sim.load(str(sc.net), [str(EGO_ROUTES), str(sc.routes_for())], traffic_seed)
@@ -162,10 +186,12 @@ class DrivingEnv(gym.Env):
             raise RuntimeError(f"{sc.name}: the ego could not enter the network (traffic seed {traffic_seed})")
         if self.ego_driver == "agent":
             sim.take_ego_control()
+        self._pushed_to = None
         self._steps = 0
         self._done = False
         self._episode_seed = traffic_seed
-        self._lane_index = sim.ego_road()[2]
+        edge, _, lane = sim.ego_road()
+        self._road = (edge, lane)
         self._states = sim.vehicle_states(ids)
         obs = self._observe(reset=True)
         info = {"traffic_seed": traffic_seed, "warmup_s": warmup_s, "is_success": False}
@@ -181,6 +207,8 @@ class DrivingEnv(gym.Env):
         if self.ego_driver == "agent":
             speed, lane_change = action_to_controls(action)
             sim.apply_ego_action(speed, lane_change)
+        elif self._pushed_to is not None:
+            sim.apply_ego_action(self._pushed_to, 0)
         sim.step()
         self._steps += 1
         sc = self.scenario
@@ -201,12 +229,10 @@ class DrivingEnv(gym.Env):
                 info["is_success"] = True
         else:
             edge, pos, lane_index = sim.ego_road()
-            on_junction = edge[:1] == ":"
-            if self.ego_driver == "sumo":
+            if self.ego_driver == "sumo" and self._pushed_to is None:
                 info["expert_action"] = controls_to_action(
-                    sim.ego_speed(), 0 if on_junction else lane_index - self._lane_index)
-            if not on_junction:
-                self._lane_index = lane_index
+                    sim.ego_speed(), lane_change_between(self._road, (edge, lane_index)))
+            self._road = (edge, lane_index)
             self._states = sim.vehicle_states(ids)
             if edge == sc.goal_edge and pos >= sc.goal_pos:
                 terminated = True
@@ -221,6 +247,38 @@ class DrivingEnv(gym.Env):
         # After the ego has gone (collision, end of route) the last scene is observed once more.
         obs = self._observe(reset=False)
         return obs, reward, terminated, truncated, info
+
+    def push(self, speed: float | None) -> None:
+        """SUMO-driven ego only (DART-style recording): from the next step on, drive at target
+        `speed` m/s as the agent would (no safety checks) instead of SUMO's driver, until
+        `push(None)` hands the ego back. Pushed steps carry no info["expert_action"]: they are not
+        the expert's; the steps after show how the expert recovers."""
+        if self.ego_driver != "sumo" or self._done:
+            raise RuntimeError("push: needs a SUMO-driven episode in progress")
+        sim = _session()
+        if speed is not None and self._pushed_to is None:
+            sim.take_ego_control()
+        elif speed is None and self._pushed_to is not None:
+            sim.release_ego()
+        self._pushed_to = None if speed is None else float(np.clip(speed, 0.0, MAX_SPEED))
+
+    def expert_action(self) -> np.ndarray:
+        """The action SUMO's own driver would take from the current state, in the action space.
+
+        Computed by branching the simulation one step (SumoSession.expert_step, ~6 ms), so it labels
+        any state, including those an agent drives into and the expert never would. Only for the
+        agent-driven ego between reset and the episode's end.
+        """
+        if self.ego_driver != "agent" or self._done:
+            raise RuntimeError("expert_action: needs an agent-driven episode in progress")
+        sim = _session()
+        if self._state_file is None:
+            self._state_file = _branch_state_file()
+        branch = sim.expert_step(self._state_file)
+        if branch is None:  # the ego would leave the network: past the goal, keep going
+            return controls_to_action(sim.ego_speed(), 0)
+        speed, edge, lane, _ = branch
+        return controls_to_action(speed, lane_change_between(self._road, (edge, lane)))
 
     def render(self):
         """A whole-network top-down picture (H, W, 3) uint8 of the current step (rgb_array mode)."""
@@ -241,7 +299,9 @@ class DrivingEnv(gym.Env):
         stacks = (self._bev, self._features, self._adjacency, self._mask)
         slots = [st.newest() if reset else st.advance() for st in stacks]
         self.bev_renderer.frame(pose[0], pose[1:], out=slots[0])
-        self.graph_builder.snapshot(kin[0], kin[1:], out=slots[1:])
+        if reset:
+            self.graph_builder.reset_slots()
+        self.graph_builder.snapshot(kin[0], kin[1:], out=slots[1:], ids=self._states.ids[1:])
         if reset:  # missing history: repeat the episode's first frame (nothing is carried over)
             for st in stacks:
                 st.pad_from_newest()
@@ -273,6 +333,15 @@ class DrivingEnv(gym.Env):
     def states(self):
         """VehicleStates of the last observed step (ego at row 0; centres, headings, speeds), or None."""
         return self._states
+
+
+def _branch_state_file() -> str:
+    """A per-process scratch file for expert_action's simulation state (in RAM where there is one)."""
+    import os
+    import tempfile
+
+    folder = "/dev/shm" if os.path.isdir("/dev/shm") else tempfile.gettempdir()
+    return os.path.join(folder, f"dgmrl_sumo_branch_{os.getpid()}.xml")
 
 
 def make_env(scenario: str, **kwargs: Any) -> DrivingEnv:

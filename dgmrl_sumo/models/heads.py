@@ -27,11 +27,13 @@ def mlp(
 
 
 class GaussianPolicyHead(nn.Module):
-    """Diagonal Gaussian policy: (mean, std), mean = tanh(linear) in [-1, 1],
-    std = softplus(linear) + min_std.
+    """Diagonal Gaussian policy: (mean, std), mean = tanh(linear) in [-1, 1] (or linear with
+    bounded_mean=False), std = softplus(linear) + min_std.
 
-    The mean is bounded to the action box; samples are not squashed (the caller clips them
-    to the box), which keeps the closed-form Gaussian KL to the expert prior exact.
+    Samples are not squashed (the caller clips them to the box), which keeps the closed-form
+    Gaussian KL to the expert prior exact. The expert prior uses a linear mean (EPRL): most expert
+    labels sit exactly at the box's edge (cruising at 10 m/s, standing still), which tanh only
+    reaches at infinity.
     """
 
     def __init__(
@@ -40,6 +42,7 @@ class GaussianPolicyHead(nn.Module):
         act_dim: int,
         hidden: Sequence[int] = DEFAULT_HIDDEN,
         min_std: float = 1e-2,
+        bounded_mean: bool = True,
     ) -> None:
         super().__init__()
         if min_std < 0:
@@ -49,10 +52,13 @@ class GaussianPolicyHead(nn.Module):
         self.trunk = nn.Sequential(mlp(in_dim, hidden[-1], hidden[:-1]), nn.ReLU())
         self.out = nn.Linear(hidden[-1], 2 * act_dim)
         self.min_std = min_std
+        self.bounded_mean = bounded_mean
 
     def forward(self, features: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         mean, pre_std = self.out(self.trunk(features)).chunk(2, dim=-1)
-        return torch.tanh(mean), nn.functional.softplus(pre_std) + self.min_std
+        if self.bounded_mean:
+            mean = torch.tanh(mean)
+        return mean, nn.functional.softplus(pre_std) + self.min_std
 
 
 class QHead(nn.Module):

@@ -15,6 +15,9 @@ EGO_TYPE_ID = "ego_type"
 # deceleration limits but will drive into other vehicles if told to (so it can really collide).
 EGO_SPEED_MODE_AGENT = 6
 EGO_LANE_CHANGE_MODE_AGENT = 0
+# SUMO's defaults: every safety check on (the ego's own driver model decides)
+EGO_SPEED_MODE_SUMO = 31
+EGO_LANE_CHANGE_MODE_SUMO = 1621
 LANE_CHANGE_DURATION_S = 1.0
 _SESSION_OWNER: SumoSession | None = None
 
@@ -191,6 +194,13 @@ class SumoSession:
         self.traci.vehicle.setSpeedMode(EGO_ID, EGO_SPEED_MODE_AGENT)
         self.traci.vehicle.setLaneChangeMode(EGO_ID, EGO_LANE_CHANGE_MODE_AGENT)
 
+    def release_ego(self) -> None:
+        """Hand the ego back to SUMO's own driver (every safety check, its own speed and lane changes)."""
+        vehicle = self.traci.vehicle
+        vehicle.setSpeedMode(EGO_ID, EGO_SPEED_MODE_SUMO)
+        vehicle.setLaneChangeMode(EGO_ID, EGO_LANE_CHANGE_MODE_SUMO)
+        vehicle.setSpeed(EGO_ID, -1.0)  # give the speed back to the driver model
+
     def apply_ego_action(self, target_speed: float, lane_change: int) -> None:
         """Target speed (reached within the ego's accel/decel limits) and a relative lane change."""
         vehicle = self.traci.vehicle
@@ -200,6 +210,30 @@ class SumoSession:
             target = vehicle.getLaneIndex(EGO_ID) + lane_change
             if 0 <= target < self.lane_counts.get(edge, 0):
                 vehicle.changeLaneRelative(EGO_ID, int(lane_change), LANE_CHANGE_DURATION_S)
+
+    def expert_step(self, state_file: str) -> tuple[float, str, int, bool] | None:
+        """What SUMO's own driver would do now: (speed, edge, lane index, collided) one step later.
+
+        The simulation is branched: saved to `state_file`, stepped once with the ego handed to SUMO's
+        driver (every safety check on), then restored and the ego handed back to the agent. None when
+        the ego leaves the network in that step; speed 0 when it collides (it could only brake).
+        The traffic after the branch is SUMO traffic as before, but not the same vehicles as in an
+        unbranched run (SUMO's random streams move on in the branch).
+        """
+        traci = self.traci
+        traci.simulation.saveState(state_file)
+        self.release_ego()
+        traci.simulationStep()
+        result = None
+        if self.ego_collided():
+            result = (0.0, "", -1, True)
+        elif EGO_ID in self._get_ids():
+            edge, _, lane = self.ego_road()
+            result = (self._get_speed(EGO_ID), edge, lane, False)
+        traci.simulation.loadState(state_file)
+        self._dims.clear()
+        self.take_ego_control()
+        return result
 
     def ego_road(self) -> tuple[str, float, int]:
         """(edge id, position on the lane in m, lane index) of the ego."""

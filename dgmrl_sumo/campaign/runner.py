@@ -1,0 +1,108 @@
+"""`campaign run | status | export`: what to run, on which backend, with how many threads."""
+from __future__ import annotations
+
+import os
+import shutil
+from pathlib import Path
+
+from dgmrl_sumo.campaign.spec import Campaign, RunSpec, load_campaign
+from dgmrl_sumo.campaign.status import campaign_status, totals_line, write_status
+from dgmrl_sumo.config import AUTO_THREADS_MAX
+from dgmrl_sumo.errors import UserInputError
+from dgmrl_sumo.paths import PROJECT_ROOT, display
+
+BACKENDS = ("local", "ray")
+
+
+def local_threads(parallel: int) -> int:
+    """torch threads per run so that `parallel` runs share this machine's CPUs without oversubscribing."""
+    return max(1, min(AUTO_THREADS_MAX, len(os.sched_getaffinity(0)) // parallel))
+
+
+def run_campaign(campaign: Campaign, parallel: int = 1, backend: str = "local", address: str | None = None) -> int:
+    """Train and evaluate every run of the campaign that is not done; 0 if all ended well, else 1."""
+    if parallel < 1:
+        raise UserInputError(f"--parallel: must be >= 1, got {parallel}")
+    if backend not in BACKENDS:
+        raise UserInputError(f"--backend: unknown value {backend!r} (choose from {', '.join(BACKENDS)})")
+    if address is not None and backend != "ray":
+        raise UserInputError("--address: only with --backend ray")
+    statuses = campaign_status(campaign)
+    todo = [s.spec for s in statuses if s.state in ("pending", "failed")]
+    busy = [s for s in statuses if s.state == "running"]
+    for s in busy:
+        print(f"campaign: {s.spec.name}: already running {s.note}, left alone")
+    if not todo:
+        write_status(campaign, statuses)
+        print(f"campaign {campaign.name}: nothing to do; {totals_line(statuses)}")
+        return 0
+    threads = campaign.resources.cpus if backend == "ray" else local_threads(parallel)
+    where = "Ray" if backend == "ray" else f"this machine, {parallel} at a time"
+    print(f"campaign {campaign.name}: {len(todo)} of {len(statuses)} runs to train or evaluate on {where} "
+          f"(torch_threads {threads}); runs in {display(campaign.storage)}")
+    failed: list[str] = []
+
+    def report(spec: RunSpec, error: str | None) -> None:
+        if error:
+            failed.append(spec.name)
+        print(f"campaign: {spec.name}: {'FAILED: ' + error if error else 'done'}", flush=True)
+
+    jobs = [(spec, threads) for spec in todo]
+    if backend == "ray":
+        from dgmrl_sumo.campaign.ray_backend import run_ray
+
+        run_ray(jobs, campaign, address, report)
+    else:
+        from dgmrl_sumo.campaign.local import run_local
+
+        run_local(jobs, parallel, report)
+    path, _ = write_status(campaign)
+    print(f"campaign {campaign.name}: {totals_line(campaign_status(campaign))} (table: {display(path)})")
+    if failed:
+        print(f"campaign {campaign.name}: {len(failed)} failed: {', '.join(failed)}; "
+              "`campaign run` again retries them (an interrupted run resumes from its last.pt)")
+    return 1 if failed else 0
+
+
+def export_campaign(campaign: Campaign, to: Path) -> list[Path]:
+    """Copy every done run to <to>/<scenario>/<method>/seed<k>/ in the small committed form: config,
+    training log, prior, the evaluated checkpoint without replay buffer or optimiser moments, and
+    its evaluation. A folder already there is replaced."""
+    from dgmrl_sumo.agents.policy import checkpoint_of_run, export_run
+    from dgmrl_sumo.evaluate import export_evaluation, run_eval_key
+
+    written = []
+    for status in campaign_status(campaign):
+        spec = status.spec
+        if status.state != "done":
+            print(f"campaign: {spec.name}: not exported ({status.state})")
+            continue
+        target = to / spec.scenario / spec.method / spec.run_dir.name
+        tmp = target.with_name(f".{target.name}.export")
+        shutil.rmtree(tmp, ignore_errors=True)
+        export_run(spec.run_dir, tmp, checkpoint=checkpoint_of_run(spec.run_dir).name)
+        export_evaluation(spec.run_dir, run_eval_key(spec.run_dir)[0], tmp)
+        shutil.rmtree(target, ignore_errors=True)
+        tmp.rename(target)
+        print(f"campaign: {spec.name}: exported to {display(target)}")
+        written.append(target)
+    return written
+
+
+def main_run(args) -> int:
+    campaign = load_campaign(args.file, storage=args.storage, device=args.device)
+    return run_campaign(campaign, parallel=args.parallel, backend=args.backend, address=args.address)
+
+
+def main_status(args) -> int:
+    path, text = write_status(load_campaign(args.file, storage=args.storage))
+    print(text)
+    print(f"wrote {display(path)}")
+    return 0
+
+
+def main_export(args) -> int:
+    campaign = load_campaign(args.file, storage=args.storage)
+    written = export_campaign(campaign, Path(args.to) if args.to else PROJECT_ROOT / "checkpoints")
+    print(f"campaign {campaign.name}: exported {len(written)} of {len(campaign.runs)} runs")
+    return 0

@@ -1,0 +1,141 @@
+"""`campaign status`: where every run of a campaign stands, and the compute it still needs.
+
+States: done (trained to its steps and evaluated), running (a process holds the run's lock),
+failed (the last try's error; the next `campaign run` retries it), pending (anything else: not
+started, interrupted, or trained and waiting for its evaluation).
+"""
+from __future__ import annotations
+
+import csv
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+from dgmrl_sumo.campaign.spec import Campaign, RunSpec
+from dgmrl_sumo.campaign.worker import evaluation, is_locked, is_trained, read_state
+from dgmrl_sumo.errors import UserInputError
+from dgmrl_sumo.files import atomic_write_text
+from dgmrl_sumo.paths import display
+
+STATUS_FILE = "campaign_status.md"
+
+
+@dataclass
+class RunStatus:
+    spec: RunSpec
+    state: str
+    steps: int  # env steps done (of spec.steps)
+    wall_s: float | None  # training wall time so far
+    success_20: float | None  # success rate over the last log.window training episodes
+    test_success: float | None
+    note: str = ""
+
+    @property
+    def speed(self) -> float | None:
+        """Measured env steps per second of wall time (prior fitting included)."""
+        return self.steps / self.wall_s if self.steps and self.wall_s else None
+
+
+def _last_log_row(run_dir: Path) -> dict | None:
+    try:
+        with open(run_dir / "training_log.csv", newline="") as fh:
+            rows = list(csv.DictReader(fh))
+    except OSError:
+        return None
+    return rows[-1] if rows else None
+
+
+def run_status(spec: RunSpec) -> RunStatus:
+    run_dir, state = spec.run_dir, read_state(spec.run_dir)
+    row = _last_log_row(run_dir)
+    trained = is_trained(run_dir, spec.steps)
+    steps = int(state["trained_steps"]) if trained else int(row["step"]) if row else 0
+    wall = float(state["wall_s"]) if trained else float(row["wall_s"]) if row else None
+    success_20 = float(row["success_rate_20"]) if row else None
+    tested = None
+    if trained:
+        try:
+            tested = evaluation(run_dir, spec.eval_episodes)
+        except UserInputError:  # a checkpoint or config.yaml gone missing: not evaluable as it is
+            tested = None
+    test_success = sum(r.success for r in tested) / len(tested) if tested else None
+    status = RunStatus(spec, "pending", min(steps, spec.steps), wall, success_20, test_success)
+    if is_locked(run_dir):
+        status.state, status.note = "running", f"on {state.get('host', '?')} (pid {state.get('pid', '?')})"
+    elif trained and tested:
+        status.state = "done"
+    elif state.get("state") == "failed":
+        status.state, status.note = "failed", str(state.get("error") or "")
+    elif trained:
+        status.note = "trained; evaluation pending"
+    elif (run_dir / "checkpoints" / "last.pt").is_file():
+        status.note = "interrupted; resumes from checkpoints/last.pt"
+    return status
+
+
+def campaign_status(campaign: Campaign) -> list[RunStatus]:
+    return [run_status(spec) for spec in campaign.runs]
+
+
+def _hours(seconds: float) -> str:
+    if seconds >= 360:
+        return f"{seconds / 3600:.1f} h"
+    return f"{seconds / 60:.0f} min" if seconds >= 60 else f"{seconds:.0f} s"
+
+
+def compute_left(statuses: list[RunStatus]) -> tuple[float, int]:
+    """(seconds of training left at the measured speeds, runs left out for want of a speed).
+
+    A run's own speed if it has one, else the mean speed of its method's other runs."""
+    by_method: dict[str, list[float]] = {}
+    for s in statuses:
+        if s.speed:
+            by_method.setdefault(s.spec.method, []).append(s.speed)
+    seconds, unknown = 0.0, 0
+    for s in statuses:
+        left = s.spec.steps - s.steps
+        if s.state == "done" or left <= 0:
+            continue
+        speed = s.speed or (sum(by_method[s.spec.method]) / len(by_method[s.spec.method])
+                            if s.spec.method in by_method else None)
+        if speed:
+            seconds += left / speed
+        else:
+            unknown += 1
+    return seconds, unknown
+
+
+def totals_line(statuses: list[RunStatus]) -> str:
+    counts = {state: sum(s.state == state for s in statuses) for state in ("done", "running", "failed", "pending")}
+    seconds, unknown = compute_left(statuses)
+    line = (f"{counts['done']} of {len(statuses)} runs done ({counts['running']} running, {counts['failed']} failed, "
+            f"{counts['pending']} pending); training left: ")
+    if unknown and not seconds:
+        return line + "unknown until a run of each method has trained a while"
+    return line + f"{_hours(seconds)} at the measured speeds" + (
+        f", not counting {unknown} runs with no speed measured yet" if unknown else "")
+
+
+def _fmt(value: float | None, digits: int = 2) -> str:
+    return "-" if value is None or math.isnan(value) else f"{value:.{digits}f}"
+
+
+def format_status(campaign: Campaign, statuses: list[RunStatus]) -> str:
+    """The markdown table of every run and the totals line."""
+    lines = [f"# Campaign {campaign.name} ({display(campaign.path)})", "",
+             f"Runs in {display(campaign.storage)}; test success over {campaign.eval_episodes} held-out episodes.", "",
+             "| run | state | env steps | success_rate_20 (training) | test success | wall time | note |",
+             "|---|---|---|---|---|---|---|"]
+    for s in statuses:
+        wall = "-" if s.wall_s is None else _hours(s.wall_s)
+        lines.append(f"| {s.spec.name} | {s.state} | {s.steps} / {s.spec.steps} | {_fmt(s.success_20)} | "
+                     f"{_fmt(s.test_success, 3)} | {wall} | {s.note.replace('|', '/')} |")
+    return "\n".join(lines + ["", totals_line(statuses), ""])
+
+
+def write_status(campaign: Campaign, statuses: list[RunStatus] | None = None) -> tuple[Path, str]:
+    """campaign_status.md beside the runs; (its path, its text)."""
+    text = format_status(campaign, statuses if statuses is not None else campaign_status(campaign))
+    path = campaign.storage / STATUS_FILE
+    atomic_write_text(path, text)
+    return path, text

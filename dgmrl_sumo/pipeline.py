@@ -226,6 +226,7 @@ def ensure_prior(config: dict, device: str = "cpu", progress: bool = True) -> tu
 
 
 def _ensure_prior(config: dict, device: str, progress: bool) -> tuple[Any, Path, dict]:
+    from dgmrl_sumo.agents.common import load_checkpoint
     from dgmrl_sumo.agents.prior import ExpertPrior
 
     scenario = config["scenario"]
@@ -234,11 +235,12 @@ def _ensure_prior(config: dict, device: str, progress: bool) -> tuple[Any, Path,
     key = prior_key(config, demos)
     committed = COMMITTED_DIR / scenario / "prior.pt"
     cached = DATA_DIR / scenario / f"prior_{key}.pt"
-    for path in (committed, cached):
-        if path.is_file():
-            prior = ExpertPrior.load(path, device=device)
-            if path == cached or prior.fit_metrics.get("key") == key:
-                return prior, path, prior.fit_metrics
+    if committed.is_file() and load_checkpoint(committed).get("fit_metrics", {}).get("key") == key:
+        prior = ExpertPrior.load(committed, device=device)
+        return prior, committed, prior.fit_metrics
+    if cached.is_file():
+        prior = ExpertPrior.load(cached, device=device)
+        return prior, cached, prior.fit_metrics
     prior = train_prior(config, device, progress)
     prior.fit_metrics["key"] = key
     prior.save(cached)

@@ -1,6 +1,6 @@
 """Training runs: the shared run machinery (BaseTrainer) and the off-policy trainer (DGMRL, EPRL, SAC).
 
-Run folder (DESIGN.md): config.yaml (resolved), training_log.csv, TensorBoard events,
+Run folder (README, "Use"): config.yaml (resolved), training_log.csv, TensorBoard events,
 checkpoints/last.pt and checkpoints/best.pt (best by the mean return of the last `log.window`
 episodes, as the paper), prior.pt (the frozen expert prior the run used).
 

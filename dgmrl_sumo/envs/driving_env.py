@@ -80,7 +80,7 @@ def controls_to_action(speed: float, lane_change: int) -> np.ndarray:
 class DrivingEnv(gym.Env):
     """An ego vehicle crossing a junction in SUMO traffic (DGMRL paper, IV-C).
 
-    Observation: Dict(bev, node_features, adjacency, node_mask), see DESIGN.md.
+    Observation: Dict(bev, node_features, adjacency, node_mask), as the README describes.
     Action: Box(-1, 1, (2,)): target speed (a0 + 1) * 5 m/s; a1 < -1/3 lane right, > 1/3 lane left.
     Reward: +1 on reaching the goal (terminated, info["is_success"]), -1 on a collision
     (terminated), 0 otherwise; truncated at the step cap.

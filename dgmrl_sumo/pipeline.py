@@ -50,33 +50,37 @@ def demos_path(scenario: str) -> Path:
 def ensure_demos(scenario: str, episodes: int, seed: int = 0, progress: bool = True, force: bool = False) -> Path:
     """Expert demonstrations for `scenario` holding at least `episodes` episodes (recorded from reset
     seed `seed` on when missing). Users take exactly the count they need (load_demos(episodes=...))."""
-    import numpy as np
-
     from dgmrl_sumo.expert.demos import record_demos
 
     path = demos_path(scenario)
-    if path.is_file() and not force:
-        with np.load(path) as data:
-            if int(data["meta_episodes"]) >= episodes:
-                return path
+    if not force and _holds(path, episodes):
+        return path
     record_demos(scenario, episodes, path, seed=seed, progress=progress)
     return path
+
+
+def _holds(path: Path, episodes: int, **meta) -> bool:
+    """Whether the demo file `path` exists with at least `episodes` episodes and these meta values."""
+    import numpy as np
+
+    if not path.is_file():
+        return False
+    with np.load(path) as data:
+        return int(data["meta_episodes"]) >= episodes and all(
+            data[f"meta_{k}"].item() == v for k, v in meta.items())
 
 
 def ensure_pushed(scenario: str, episodes: int, sigma: float, env_kwargs: dict, seed: int = 0,
                   progress: bool = True) -> Path:
     """DART-style demonstrations (SUMO's driver, pushed off its speed now and then) holding at least
     `episodes` episodes, recorded when missing: data/<scenario>/demos_pushed_<sigma>.npz."""
-    import numpy as np
-
     from dgmrl_sumo.expert.demos import record_pushed, save_demos
 
     path = DATA_DIR / scenario / f"demos_pushed_{sigma:g}.npz"
-    if path.is_file():
-        with np.load(path) as data:
-            if int(data["meta_episodes"]) >= episodes and int(data["meta_seed"]) == seed:
-                return path
-    seeds = list(range(PUSHED_SEED_BASE + seed * episodes, PUSHED_SEED_BASE + (seed + 1) * episodes))
+    if _holds(path, episodes, seed=seed):
+        return path
+    # episode i of seed k: reset seed base + k * 10000 + i, so a longer file starts with a shorter one
+    seeds = [PUSHED_SEED_BASE + seed * 10_000 + i for i in range(episodes)]
     recorded, _ = record_pushed(scenario, sigma, seeds, env_kwargs, progress=progress)
     save_demos(path, recorded, {"scenario": scenario, "driver": "expert_pushed", "episodes": episodes,
                                 "seed": seed, "sigma": sigma})

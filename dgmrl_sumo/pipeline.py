@@ -275,3 +275,5 @@ def check_prior_settings(config: dict) -> None:
             raise UserInputError(f"prior.{key}: must be >= 0, got {p[key]!r}")
     if p["dagger_episodes"] < 1:
         raise UserInputError("prior.dagger_episodes: must be >= 1 (the prior's own episodes also choose the round)")
+    prior_config(config)  # the ensemble's own checks (mean_head, lr, ...)
+    prior_encoder_config(config)

@@ -446,6 +446,10 @@ def config_from_args(args) -> tuple[dict, Path]:
     for key in ("n_envs", "total_steps"):
         if config[key] < 1:
             raise UserInputError(f"{key}: must be >= 1, got {config[key]!r}")
+    if config["family"] == "sac_kl" and config["sac"]["use_prior"]:
+        from dgmrl_sumo.pipeline import check_prior_settings
+
+        check_prior_settings(config)  # before the run folder exists
     run_dir = Path(args.out) if args.out else default_run_dir(config)
     if (run_dir / "checkpoints" / "last.pt").exists():
         raise UserInputError(f"{display(run_dir)}: already holds a run (pass --resume / RESUME=1, or another --out)")

@@ -68,3 +68,11 @@ def test_bad_prior_settings_fail_before_any_work(data_dirs, key, value):
     with pytest.raises(UserInputError, match=f"prior.{key}: must be"):
         pipeline.ensure_prior(tiny_config(**{f"prior.{key}": value}), progress=False)
     assert not (data_dirs / "data").exists()
+
+
+def test_bad_ensemble_settings_fail_before_any_work(data_dirs):
+    with pytest.raises(UserInputError, match="prior.mean_head: unknown value 'sigmoid'"):
+        pipeline.ensure_prior(tiny_config(**{"prior.mean_head": "sigmoid"}), progress=False)
+    with pytest.raises(UserInputError, match="encoder.modalities: unknown value 'sound'"):
+        pipeline.ensure_prior(tiny_config(**{"prior.encoder.modalities": "sound"}), progress=False)
+    assert not (data_dirs / "data").exists()

@@ -20,12 +20,13 @@ PARALLEL ?= 1
 BACKEND ?= local
 ADDRESS ?=
 STORAGE ?=
+ONLY ?=                # campaign runs matching these patterns only, e.g. ONLY="left_turn/dgmrl/*"
 
 TRAIN_ARGS := --scenario $(SCEN) --algo $(ALGO) --seed $(SEED) --device $(DEVICE) \
 	$(if $(STEPS),--steps $(STEPS)) $(if $(OUT),--out $(OUT)) $(if $(RESUME),--resume) \
 	$(foreach s,$(SET),--set $(s))
 
-CAMPAIGN_ARGS := $(CAMPAIGN) $(if $(STORAGE),--storage $(STORAGE))
+CAMPAIGN_ARGS := $(CAMPAIGN) $(if $(STORAGE),--storage $(STORAGE)) $(foreach o,$(ONLY),--only $(o))
 # --device only when DEVICE is given: otherwise the campaign file's own device
 CAMPAIGN_RUN_ARGS := $(CAMPAIGN_ARGS) --parallel $(PARALLEL) --backend $(BACKEND) $(if $(ADDRESS),--address $(ADDRESS)) \
 	$(if $(filter command line environment,$(origin DEVICE)),--device $(DEVICE))

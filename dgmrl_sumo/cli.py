@@ -347,6 +347,8 @@ def build_parser() -> argparse.ArgumentParser:
     steps = p.add_subparsers(dest="campaign_command", required=True, parser_class=_Parser, metavar="STEP")
     file_help = "a campaign yaml, or the name of one in experiments/campaigns/ (cpu, paper)"
     storage_help = "where the run folders are (default: the file's storage, runs/campaigns/<name>)"
+    only_help = ("only the runs whose name (scenario/method/seed<k>) matches this shell pattern, "
+                 "e.g. 'roundabout_hard/*/*'; repeatable")
     c = steps.add_parser("run", help="train and evaluate every run that is not done; resumes interrupted runs",
                          description="Train every run that is not finished (an interrupted one resumes from its "
                                      "last.pt), evaluate every trained run not evaluated yet, skip the rest.")
@@ -357,16 +359,19 @@ def build_parser() -> argparse.ArgumentParser:
                                                    "the one `ray start` runs on this machine)")
     c.add_argument("--storage", default=None, metavar="DIR", help=storage_help + "; on a cluster, a shared folder")
     c.add_argument("--device", default=None, choices=["auto", "cpu", "cuda"], help="default: the file's")
+    c.add_argument("--only", action="append", metavar="PATTERN", help=only_help)
     c.set_defaults(func=_lazy("dgmrl_sumo.campaign.runner", "main_run"))
     c = steps.add_parser("status", help="a table of every run; also written as campaign_status.md beside the runs")
     c.add_argument("file", metavar="FILE", help=file_help)
     c.add_argument("--storage", default=None, metavar="DIR", help=storage_help)
+    c.add_argument("--only", action="append", metavar="PATTERN", help=only_help)
     c.set_defaults(func=_lazy("dgmrl_sumo.campaign.runner", "main_status"))
     c = steps.add_parser("export", help="copy the done runs, small (no replay buffer or optimiser state), "
                                         "with their evaluation, into checkpoints/")
     c.add_argument("file", metavar="FILE", help=file_help)
     c.add_argument("--storage", default=None, metavar="DIR", help=storage_help)
     c.add_argument("--to", default=None, metavar="DIR", help="default: checkpoints/")
+    c.add_argument("--only", action="append", metavar="PATTERN", help=only_help)
     c.set_defaults(func=_lazy("dgmrl_sumo.campaign.runner", "main_export"))
 
     p = command("calibrate", "success/collision/timeout of the reference drivers")

@@ -5,7 +5,7 @@ import os
 import shutil
 from pathlib import Path
 
-from dgmrl_sumo.campaign.spec import Campaign, RunSpec, load_campaign
+from dgmrl_sumo.campaign.spec import Campaign, RunSpec, load_campaign, select_runs
 from dgmrl_sumo.campaign.status import campaign_status, totals_line, write_status
 from dgmrl_sumo.config import AUTO_THREADS_MAX
 from dgmrl_sumo.errors import UserInputError
@@ -90,19 +90,19 @@ def export_campaign(campaign: Campaign, to: Path) -> list[Path]:
 
 
 def main_run(args) -> int:
-    campaign = load_campaign(args.file, storage=args.storage, device=args.device)
+    campaign = select_runs(load_campaign(args.file, storage=args.storage, device=args.device), args.only)
     return run_campaign(campaign, parallel=args.parallel, backend=args.backend, address=args.address)
 
 
 def main_status(args) -> int:
-    path, text = write_status(load_campaign(args.file, storage=args.storage))
+    path, text = write_status(select_runs(load_campaign(args.file, storage=args.storage), args.only))
     print(text)
     print(f"wrote {display(path)}")
     return 0
 
 
 def main_export(args) -> int:
-    campaign = load_campaign(args.file, storage=args.storage)
+    campaign = select_runs(load_campaign(args.file, storage=args.storage), args.only)
     written = export_campaign(campaign, Path(args.to) if args.to else PROJECT_ROOT / "checkpoints")
     print(f"campaign {campaign.name}: exported {len(written)} of {len(campaign.runs)} runs")
     return 0

@@ -9,6 +9,8 @@ is a UserInputError naming the file and the key, raised before anything runs.
 from __future__ import annotations
 
 import copy
+import dataclasses
+import fnmatch
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -216,6 +218,19 @@ def load_campaign(name_or_path: str | Path, storage: str | Path | None = None,
                     seen[run.name] = where
                     campaign.runs.append(run)
     return campaign
+
+
+def select_runs(campaign: Campaign, patterns: list[str] | None) -> Campaign:
+    """The campaign cut down to the runs whose name (scenario/method/seedK) matches one of the
+    shell-style `patterns` (all runs when there are none); a pattern that matches no run is an error."""
+    if not patterns:
+        return campaign
+    for pattern in patterns:
+        if not any(fnmatch.fnmatchcase(run.name, pattern) for run in campaign.runs):
+            raise UserInputError(f"--only: {pattern!r} matches no run of {display(campaign.path)} "
+                                 "(names are scenario/method/seed<k>, e.g. left_turn/dgmrl/seed0 or '*/eprl/*')")
+    runs = [run for run in campaign.runs if any(fnmatch.fnmatchcase(run.name, p) for p in patterns)]
+    return dataclasses.replace(campaign, runs=runs)
 
 
 def campaign_roots(files: list[str] | None) -> list[Path]:

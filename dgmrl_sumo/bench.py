@@ -24,10 +24,10 @@ from pathlib import Path
 
 import numpy as np
 
-from dgmrl_sumo.errors import UserInputError, WorkerFailed
+from dgmrl_sumo.core.errors import UserInputError, WorkerFailed
+from dgmrl_sumo.core.files import check_writable
+from dgmrl_sumo.core.paths import EXPERIMENTS_DIR, PROJECT_ROOT, display
 from dgmrl_sumo.evaluate import evaluate_run, wilson_interval
-from dgmrl_sumo.files import check_writable
-from dgmrl_sumo.paths import EXPERIMENTS_DIR, PROJECT_ROOT, display
 from dgmrl_sumo.rollout import EpisodeResult, iter_episodes
 from dgmrl_sumo.stats import MIN_SEEDS_FOR_IQM, stratified_bootstrap_ci
 
@@ -246,7 +246,7 @@ def format_markdown(rows: list[dict], episodes: int, paired: list[PairedComparis
 def write_results(rows: list[dict], out_dir: Path, episodes: int,
                   paired: list[PairedComparison] | None = None, **sections) -> tuple[Path, Path]:
     """results/bench.{csv,md}; `sections` go to format_markdown (overall, skipped)."""
-    from dgmrl_sumo.files import atomic_write_text
+    from dgmrl_sumo.core.files import atomic_write_text
 
     out_dir.mkdir(parents=True, exist_ok=True)
     buf = io.StringIO()

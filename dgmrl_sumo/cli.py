@@ -7,8 +7,8 @@ import sys
 from collections.abc import Callable
 from pathlib import Path
 
-from dgmrl_sumo.errors import UserInputError, WorkerFailed
-from dgmrl_sumo.files import check_writable
+from dgmrl_sumo.core.errors import UserInputError, WorkerFailed
+from dgmrl_sumo.core.files import check_writable
 
 EXIT_USER_ERROR = 2
 EXIT_FAILED = 1
@@ -86,7 +86,7 @@ def _known(kind: str) -> list[str]:
 
             return scenario_names()
         if kind == "methods":
-            from dgmrl_sumo.config import available_algos
+            from dgmrl_sumo.core.config import available_algos
 
             return available_algos()
     except UserInputError:  # a broken catalogue must not break --help; commands report it
@@ -114,7 +114,7 @@ def _cmd_validate(args) -> int:
 
 
 def _cmd_nets(args) -> int:
-    from dgmrl_sumo.paths import display
+    from dgmrl_sumo.core.paths import display
     from dgmrl_sumo.scenarios.netconvert import build_networks
 
     for path in build_networks(names=args.names or None):
@@ -140,8 +140,8 @@ def _cmd_render(args) -> int:
 
 
 def _cmd_demos(args) -> int:
+    from dgmrl_sumo.core.paths import display
     from dgmrl_sumo.expert.demos import record_demos
-    from dgmrl_sumo.paths import display
     from dgmrl_sumo.pipeline import demos_path
 
     out = check_writable(args.out or demos_path(args.scenario), "--out")
@@ -159,8 +159,8 @@ def _cmd_demos(args) -> int:
 
 
 def _cmd_prior(args) -> int:
-    from dgmrl_sumo.config import load_config, parse_set
-    from dgmrl_sumo.paths import display
+    from dgmrl_sumo.core.config import load_config, parse_set
+    from dgmrl_sumo.core.paths import display
     from dgmrl_sumo.pipeline import ensure_prior
     from dgmrl_sumo.rollout import iter_episodes, summarise
 
@@ -199,8 +199,8 @@ def _cmd_train(args) -> int:
 
 def _cmd_export(args) -> int:
     from dgmrl_sumo.agents.policy import checkpoint_of_run, export_run
+    from dgmrl_sumo.core.paths import display
     from dgmrl_sumo.evaluate import export_evaluation, run_eval_key
-    from dgmrl_sumo.paths import display
 
     run, out = Path(args.run), check_writable(args.out, "--out", folder=True)
     key = run_eval_key(run)[0]  # before the export: exporting in place rewrites the checkpoint
@@ -223,7 +223,7 @@ def _lazy(module: str, func: str) -> Callable:
 
 def _cmd_plot(args) -> int:
     from dgmrl_sumo.bench import given_roots
-    from dgmrl_sumo.paths import display
+    from dgmrl_sumo.core.paths import display
     from dgmrl_sumo.plot import plot_curves
 
     roots = given_roots(args.runs, args.campaign)

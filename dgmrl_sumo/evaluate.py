@@ -10,9 +10,9 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
-from dgmrl_sumo.errors import UserInputError
-from dgmrl_sumo.files import atomic_write_text, check_writable
-from dgmrl_sumo.paths import display
+from dgmrl_sumo.core.errors import UserInputError
+from dgmrl_sumo.core.files import atomic_write_text, check_writable
+from dgmrl_sumo.core.paths import display
 from dgmrl_sumo.rollout import EpisodeResult, iter_episodes, summarise
 
 EVAL_FORMAT = 2  # eval.json: {"format", checkpoint_sha, scenario, scenario_sha, split}
@@ -65,7 +65,7 @@ def scenario_digest(scenario: str) -> str:
     entry (step cap, seed ranges, ego, goal) and the contents of its net and route files."""
     import dataclasses
 
-    from dgmrl_sumo.paths import EGO_ROUTES
+    from dgmrl_sumo.core.paths import EGO_ROUTES
     from dgmrl_sumo.scenarios.catalogue import get_scenario
 
     def plain(value):
@@ -126,7 +126,7 @@ def write_stored(csv_path: Path, meta_path: Path, key: EvalKey, results: dict[in
 def run_eval_key(run: Path, scenario: str | None = None) -> tuple[EvalKey, Path, dict]:
     """(key, checkpoint file, config) of a run's best checkpoint on test traffic."""
     from dgmrl_sumo.agents.policy import checkpoint_of_run
-    from dgmrl_sumo.yamlfile import read_yaml
+    from dgmrl_sumo.core.yamlfile import read_yaml
 
     checkpoint = checkpoint_of_run(run)
     config_file = run / "config.yaml"

@@ -7,7 +7,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from dgmrl_sumo.errors import UserInputError
+from dgmrl_sumo.core.errors import UserInputError
 
 
 @contextlib.contextmanager
@@ -54,8 +54,9 @@ def bench_train(scenario: str, algo: str = "dgmrl", steps: int = 300, device: st
     from dgmrl_sumo.agents.ppo import PPOAgent
     from dgmrl_sumo.agents.ppo_trainer import PPOTrainer
     from dgmrl_sumo.agents.sac_kl import SACKL
-    from dgmrl_sumo.config import load_config, merge
-    from dgmrl_sumo.train import Trainer, resolve_device
+    from dgmrl_sumo.core.config import load_config, merge
+    from dgmrl_sumo.core.device import resolve_device
+    from dgmrl_sumo.train import Trainer
 
     if steps < 1:
         raise UserInputError(f"--steps: must be >= 1, got {steps}")
@@ -80,7 +81,7 @@ def bench_train(scenario: str, algo: str = "dgmrl", steps: int = 300, device: st
                              f"{config['ppo']['rollout_steps']} steps per env)")
     timed_from = stats["first_update_at"] if sac_family else start
     return {
-        "scenario": scenario, "algo": algo, "device": resolve_device(device), "n_envs": config["n_envs"],
+        "scenario": scenario, "algo": algo, "device": str(resolve_device(device)), "n_envs": config["n_envs"],
         "torch_threads": config["torch_threads"],
         "steps": steps, "env_steps_per_s": round(steps / (end - timed_from), 2),
         "updates_per_s": round(stats["updates"] / stats["update_s"], 3),
@@ -102,7 +103,7 @@ def perf(scenario_env: str = "roundabout_medium", scenario_train: str = "left_tu
 
 
 def main_bench_train(args) -> int:
-    from dgmrl_sumo.config import parse_set
+    from dgmrl_sumo.core.config import parse_set
 
     result = bench_train(args.scenario, args.algo, steps=args.steps, device=args.device, n_envs=args.n_envs,
                          overrides=parse_set(args.set or []))

@@ -31,8 +31,8 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-from dgmrl_sumo.errors import UserInputError
-from dgmrl_sumo.paths import PROJECT_ROOT, display
+from dgmrl_sumo.core.errors import UserInputError
+from dgmrl_sumo.core.paths import PROJECT_ROOT, display
 
 # demonstrations and fitted priors; DGMRL_DATA moves them (a shared folder for a cluster, a temporary one)
 DATA_DIR = Path(os.environ["DGMRL_DATA"]) if os.environ.get("DGMRL_DATA") else PROJECT_ROOT / "data"
@@ -256,7 +256,7 @@ def _ensure_prior(config: dict, device: str, progress: bool) -> tuple[Any, Path,
 
 def export_prior(path: Path, scenario: str) -> Path:
     """Copy a fitted prior to checkpoints/<scenario>/prior.pt (the one a fresh clone uses)."""
-    from dgmrl_sumo.files import atomic_file
+    from dgmrl_sumo.core.files import atomic_file
 
     out = COMMITTED_DIR / scenario / "prior.pt"
     with atomic_file(out) as fh:

@@ -6,8 +6,8 @@ from pathlib import Path
 
 import numpy as np
 
-from dgmrl_sumo.files import atomic_file, check_writable
-from dgmrl_sumo.paths import PROJECT_ROOT, display
+from dgmrl_sumo.core.files import atomic_file, check_writable
+from dgmrl_sumo.core.paths import PROJECT_ROOT, display
 
 GRID_POINTS = 200
 
@@ -16,7 +16,7 @@ def load_curve(log_csv: Path) -> tuple[np.ndarray, np.ndarray]:
     """(steps, success_rate_20) of a training_log.csv; a file that is not one is a UserInputError."""
     import pandas as pd
 
-    from dgmrl_sumo.errors import UserInputError
+    from dgmrl_sumo.core.errors import UserInputError
 
     try:
         df = pd.read_csv(log_csv)
@@ -46,7 +46,7 @@ def plot_curves(roots: list[Path] | None = None, out_dir: Path | None = None) ->
     import matplotlib.pyplot as plt
 
     from dgmrl_sumo.bench import default_roots, find_runs
-    from dgmrl_sumo.errors import UserInputError
+    from dgmrl_sumo.core.errors import UserInputError
 
     roots = roots or default_roots()
     out_dir = check_writable(out_dir or PROJECT_ROOT / "results", "--out", folder=True)

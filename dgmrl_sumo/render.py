@@ -6,9 +6,9 @@ from pathlib import Path
 
 import numpy as np
 
-from dgmrl_sumo.errors import UserInputError
-from dgmrl_sumo.files import atomic_file, check_writable
-from dgmrl_sumo.paths import display
+from dgmrl_sumo.core.errors import UserInputError
+from dgmrl_sumo.core.files import atomic_file, check_writable
+from dgmrl_sumo.core.paths import display
 
 FRAME_MS = 100  # one 0.1 s simulation step per frame: real time
 

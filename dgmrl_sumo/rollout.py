@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from dgmrl_sumo.errors import WorkerFailed
+from dgmrl_sumo.core.errors import WorkerFailed
 from dgmrl_sumo.sim.session import STEP_LENGTH_S
 
 

@@ -27,29 +27,14 @@ from typing import Any
 import numpy as np
 import torch
 
-from dgmrl_sumo.config import dump_config, load_config, parse_set
-from dgmrl_sumo.errors import UserInputError
-from dgmrl_sumo.files import atomic_write_text
+from dgmrl_sumo.core.config import dump_config, load_config, parse_set
+from dgmrl_sumo.core.device import resolve_device, seed_everything
+from dgmrl_sumo.core.errors import UserInputError
+from dgmrl_sumo.core.files import atomic_write_text
+from dgmrl_sumo.core.paths import PROJECT_ROOT, display
 from dgmrl_sumo.observe.graph import FEATURE_MAX_SPEED, SPEED_FEATURE
-from dgmrl_sumo.paths import PROJECT_ROOT, display
 
 LOG_COLUMNS = ["step", "episode", "return", "success", "success_rate_20", "length", "wall_s", "collision"]
-
-
-def resolve_device(name: str) -> str:
-    if name == "auto":
-        return "cuda" if torch.cuda.is_available() else "cpu"
-    if name not in ("cpu", "cuda") and not name.startswith("cuda:"):
-        raise UserInputError(f"--device: unknown value {name!r} (choose from auto, cpu, cuda)")
-    if name.startswith("cuda") and not torch.cuda.is_available():
-        raise UserInputError("--device cuda: no CUDA GPU is available (torch.cuda.is_available() is False)")
-    return name
-
-
-def seed_everything(seed: int) -> None:
-    random.seed(seed)
-    np.random.seed(seed % 2**32)
-    torch.manual_seed(seed)
 
 
 def default_run_dir(config: dict) -> Path:

@@ -9,7 +9,7 @@ import pytest
 
 from dgmrl_sumo.agents.common import load_checkpoint
 from dgmrl_sumo.agents.ppo import PPOAgent, PPOConfig, RolloutBuffer, compute_gae, load_ppo_agent
-from dgmrl_sumo.config import load_config, merge
+from dgmrl_sumo.core.config import load_config, merge
 from dgmrl_sumo.models import EncoderConfig
 
 HW = 24

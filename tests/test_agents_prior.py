@@ -5,7 +5,7 @@ import pytest
 import torch
 
 from dgmrl_sumo.agents import ExpertPrior, PriorConfig
-from dgmrl_sumo.errors import UserInputError
+from dgmrl_sumo.core.errors import UserInputError
 from dgmrl_sumo.models import EncoderConfig
 
 N, F = 4, 3

@@ -22,7 +22,7 @@ from dgmrl_sumo.campaign.spec import load_campaign
 from dgmrl_sumo.campaign.status import campaign_status
 from dgmrl_sumo.campaign.worker import read_state
 from dgmrl_sumo.cli import main
-from dgmrl_sumo.config import parse_set
+from dgmrl_sumo.core.config import parse_set
 
 FAULTS = Path(__file__).parent / "faults"
 STEPS, KILL_AT = 300, 150  # last.pt every 100 steps: the kill comes 50 steps after one

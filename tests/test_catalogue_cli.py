@@ -6,9 +6,9 @@ import sys
 import pytest
 import yaml
 
-from dgmrl_sumo.config import load_config, merge, parse_set
-from dgmrl_sumo.errors import UserInputError
-from dgmrl_sumo.paths import CATALOGUE_PATH, NETWORKS_DIR, PROJECT_ROOT
+from dgmrl_sumo.core.config import load_config, merge, parse_set
+from dgmrl_sumo.core.errors import UserInputError
+from dgmrl_sumo.core.paths import CATALOGUE_PATH, NETWORKS_DIR, PROJECT_ROOT
 from dgmrl_sumo.scenarios.catalogue import format_table, load_catalogue
 
 SCENARIOS = ["left_turn", "roundabout_easy", "roundabout_medium", "roundabout_hard"]

@@ -7,9 +7,9 @@ import sys
 import pytest
 
 from dgmrl_sumo.cli import build_parser
-from dgmrl_sumo.config import available_algos
+from dgmrl_sumo.core.config import available_algos
+from dgmrl_sumo.core.paths import PROJECT_ROOT
 from dgmrl_sumo.expert import REFERENCE_DRIVERS
-from dgmrl_sumo.paths import PROJECT_ROOT
 from dgmrl_sumo.scenarios.catalogue import scenario_names
 
 

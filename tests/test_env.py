@@ -9,10 +9,10 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import dgmrl_sumo  # noqa: F401 - registers the env ids
+from dgmrl_sumo.core.errors import UserInputError
+from dgmrl_sumo.core.paths import NETWORKS_DIR
 from dgmrl_sumo.envs import SHIPPED_SCENARIOS, env_id
 from dgmrl_sumo.envs.driving_env import DrivingEnv, action_to_controls, controls_to_action
-from dgmrl_sumo.errors import UserInputError
-from dgmrl_sumo.paths import NETWORKS_DIR
 
 RED = (255, 0, 0)
 KEYS = ("bev", "node_features", "adjacency", "node_mask")

@@ -9,10 +9,10 @@ import shutil
 import numpy as np
 import pytest
 
+from dgmrl_sumo.core.paths import NETWORKS_DIR
 from dgmrl_sumo.envs import SHIPPED_SCENARIOS
 from dgmrl_sumo.envs.driving_env import DrivingEnv, _session
 from dgmrl_sumo.observe import RoadLayer
-from dgmrl_sumo.paths import NETWORKS_DIR
 from dgmrl_sumo.scenarios.netconvert import netconvert
 from dgmrl_sumo.sim.session import EGO_ID, EGO_ROUTE_ID, EGO_TYPE_ID, STEP_LENGTH_S
 

@@ -3,13 +3,13 @@ labelled (DART / DAgger) recording, and the held-out test traffic."""
 import numpy as np
 import pytest
 
+from dgmrl_sumo.core.errors import UserInputError
 from dgmrl_sumo.envs.driving_env import (
     MAX_SPEED,
     DrivingEnv,
     episode_traffic_seed,
     lane_change_between,
 )
-from dgmrl_sumo.errors import UserInputError
 from dgmrl_sumo.expert.demos import (
     PolicyBehaviour,
     concat_datasets,

@@ -6,7 +6,7 @@ import pytest
 import torch
 import yaml
 
-from dgmrl_sumo.errors import UserInputError
+from dgmrl_sumo.core.errors import UserInputError
 from dgmrl_sumo.models import (
     STCDGNN,
     CrossAttentionFusion,

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from dgmrl_sumo.errors import UserInputError
+from dgmrl_sumo.core.errors import UserInputError
 from dgmrl_sumo.observe import (
     BevRenderer,
     GraphBuilder,

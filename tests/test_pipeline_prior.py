@@ -4,8 +4,8 @@ import pytest
 from test_train_resume import TINY
 
 from dgmrl_sumo import pipeline
-from dgmrl_sumo.config import load_config, parse_set
-from dgmrl_sumo.errors import UserInputError
+from dgmrl_sumo.core.config import load_config, parse_set
+from dgmrl_sumo.core.errors import UserInputError
 from dgmrl_sumo.expert.demos import load_demos
 
 

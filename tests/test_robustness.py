@@ -9,8 +9,8 @@ import textwrap
 import pytest
 import yaml
 
-from dgmrl_sumo.errors import UserInputError
-from dgmrl_sumo.paths import PROJECT_ROOT
+from dgmrl_sumo.core.errors import UserInputError
+from dgmrl_sumo.core.paths import PROJECT_ROOT
 from dgmrl_sumo.rollout import EpisodeResult
 
 COMMITTED = PROJECT_ROOT / "checkpoints" / "left_turn" / "dgmrl" / "seed0"

@@ -10,7 +10,7 @@ from dgmrl_sumo import pipeline
 from dgmrl_sumo.agents.common import load_checkpoint
 from dgmrl_sumo.agents.perf import random_obs
 from dgmrl_sumo.agents.policy import load_policy
-from dgmrl_sumo.config import available_algos
+from dgmrl_sumo.core.config import available_algos
 from dgmrl_sumo.train import LOG_COLUMNS, Trainer, config_from_args
 
 ALGOS = ["dgmrl", "eprl", "sac_lstm", "ppo", "gail", "dgmrl_gcn", "dgmrl_gcn_gru", "dgmrl_concat"]

@@ -12,8 +12,8 @@ from pathlib import Path
 
 import pytest
 
-from dgmrl_sumo.errors import UserInputError
-from dgmrl_sumo.paths import display
+from dgmrl_sumo.core.errors import UserInputError
+from dgmrl_sumo.core.paths import display
 from dgmrl_sumo.scenarios import validate as V
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -117,7 +117,7 @@ def test_same_step_autoreset_with_explicit_episode_seeds():
 
 
 def test_bad_options_fail_before_any_worker_starts():
-    from dgmrl_sumo.errors import UserInputError
+    from dgmrl_sumo.core.errors import UserInputError
 
     with pytest.raises(UserInputError, match="density"):
         SumoVectorEnv({"scenario": SCENARIO, "density": "extreme"}, 2)

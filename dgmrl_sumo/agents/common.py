@@ -12,21 +12,11 @@ import torch
 from torch import nn
 
 from dgmrl_sumo.agents.buffer import space_spec
-from dgmrl_sumo.errors import UserInputError
-from dgmrl_sumo.files import atomic_file
-from dgmrl_sumo.paths import display
+from dgmrl_sumo.core.errors import UserInputError
+from dgmrl_sumo.core.files import atomic_file
+from dgmrl_sumo.core.paths import display
 
 DEFAULT_N_NODES, DEFAULT_NODE_FEATURES = 10, 8
-
-
-def resolve_device(device: str | torch.device | None) -> torch.device:
-    """"auto"/None -> cuda if available else cpu; otherwise torch.device(device)."""
-    if device is None or str(device) == "auto":
-        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
-    dev = torch.device(device)
-    if dev.type == "cuda" and not torch.cuda.is_available():
-        raise UserInputError(f"device: '{device}' requested but CUDA is not available")
-    return dev
 
 
 def spec_to_plain(spec: Mapping[str, tuple[tuple[int, ...], np.dtype]]) -> dict[str, list]:

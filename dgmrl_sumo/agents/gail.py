@@ -27,9 +27,10 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from dgmrl_sumo.agents.common import graph_dims, make_adam, obs_spec, resolve_device
-from dgmrl_sumo.config_section import ConfigSection
-from dgmrl_sumo.errors import UserInputError
+from dgmrl_sumo.agents.common import graph_dims, make_adam, obs_spec
+from dgmrl_sumo.core.config_section import ConfigSection
+from dgmrl_sumo.core.device import resolve_device
+from dgmrl_sumo.core.errors import UserInputError
 from dgmrl_sumo.models import EncoderConfig, build_encoder
 from dgmrl_sumo.models.heads import mlp
 

@@ -9,9 +9,10 @@ import numpy as np
 import torch
 
 from dgmrl_sumo.agents.buffer import Batch
-from dgmrl_sumo.agents.common import obs_spec, resolve_device
+from dgmrl_sumo.agents.common import obs_spec
 from dgmrl_sumo.agents.prior import ExpertPrior, PriorConfig
 from dgmrl_sumo.agents.sac_kl import PRIOR_MEAN, PRIOR_STD, SACKL, SACKLConfig
+from dgmrl_sumo.core.device import resolve_device
 from dgmrl_sumo.models import EncoderConfig
 
 DEFAULT_SPACE = {

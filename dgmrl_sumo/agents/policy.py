@@ -6,8 +6,8 @@ from typing import Any
 
 import numpy as np
 
-from dgmrl_sumo.errors import UserInputError
-from dgmrl_sumo.paths import display
+from dgmrl_sumo.core.errors import UserInputError
+from dgmrl_sumo.core.paths import display
 
 
 def env_kwargs_of(config: dict) -> dict[str, Any]:

@@ -25,13 +25,13 @@ from dgmrl_sumo.agents.common import (
     make_adam,
     obs_spec,
     obs_to_tensors,
-    resolve_device,
     spec_to_plain,
 )
 from dgmrl_sumo.agents.distributions import gaussian_nll, mixture_moments
-from dgmrl_sumo.config_section import ConfigSection
+from dgmrl_sumo.core.config_section import ConfigSection
+from dgmrl_sumo.core.device import resolve_device
+from dgmrl_sumo.core.errors import UserInputError
 from dgmrl_sumo.envs.driving_env import MAX_SPEED
-from dgmrl_sumo.errors import UserInputError
 from dgmrl_sumo.models import EncoderConfig, build_encoder
 from dgmrl_sumo.models.heads import GaussianPolicyHead
 from dgmrl_sumo.observe.graph import FEATURE_MAX_SPEED, SPEED_FEATURE

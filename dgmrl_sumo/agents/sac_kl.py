@@ -48,14 +48,14 @@ from dgmrl_sumo.agents.common import (
     obs_spec,
     obs_to_tensors,
     polyak_update,
-    resolve_device,
     set_requires_grad,
     spec_to_plain,
 )
 from dgmrl_sumo.agents.distributions import gaussian_log_prob, kl_diag_gaussians
 from dgmrl_sumo.agents.prior import ExpertPrior
-from dgmrl_sumo.config_section import ConfigSection
-from dgmrl_sumo.errors import UserInputError
+from dgmrl_sumo.core.config_section import ConfigSection
+from dgmrl_sumo.core.device import resolve_device
+from dgmrl_sumo.core.errors import UserInputError
 from dgmrl_sumo.models import EncoderConfig, build_encoder
 from dgmrl_sumo.models.heads import GaussianPolicyHead, QHead, VHead, mlp
 

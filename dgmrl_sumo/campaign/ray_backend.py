@@ -17,7 +17,7 @@ from collections.abc import Callable
 
 from dgmrl_sumo.campaign.spec import Campaign, RunSpec
 from dgmrl_sumo.campaign.worker import one_line, read_state, run_one, write_state
-from dgmrl_sumo.errors import UserInputError
+from dgmrl_sumo.core.errors import UserInputError
 
 GIB = 2**30
 

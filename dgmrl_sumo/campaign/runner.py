@@ -7,9 +7,9 @@ from pathlib import Path
 
 from dgmrl_sumo.campaign.spec import Campaign, RunSpec, load_campaign, select_runs
 from dgmrl_sumo.campaign.status import campaign_status, totals_line, write_status
-from dgmrl_sumo.config import AUTO_THREADS_MAX
-from dgmrl_sumo.errors import UserInputError
-from dgmrl_sumo.paths import PROJECT_ROOT, display
+from dgmrl_sumo.core.config import AUTO_THREADS_MAX
+from dgmrl_sumo.core.errors import UserInputError
+from dgmrl_sumo.core.paths import PROJECT_ROOT, display
 
 BACKENDS = ("local", "ray")
 

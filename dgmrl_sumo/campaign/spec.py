@@ -15,10 +15,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from dgmrl_sumo.config import available_algos, load_config, merge
-from dgmrl_sumo.errors import UserInputError
-from dgmrl_sumo.paths import EXPERIMENTS_DIR, PROJECT_ROOT, display, resolve
-from dgmrl_sumo.yamlfile import read_yaml
+from dgmrl_sumo.core.config import available_algos, load_config, merge
+from dgmrl_sumo.core.errors import UserInputError
+from dgmrl_sumo.core.paths import EXPERIMENTS_DIR, PROJECT_ROOT, display, resolve
+from dgmrl_sumo.core.yamlfile import read_yaml
 
 CAMPAIGNS_DIR = EXPERIMENTS_DIR / "campaigns"
 TOP_KEYS = ("description", "storage", "steps", "eval_episodes", "device", "resources", "retries", "set",

@@ -13,9 +13,9 @@ from pathlib import Path
 
 from dgmrl_sumo.campaign.spec import Campaign, RunSpec
 from dgmrl_sumo.campaign.worker import evaluation, is_locked, is_trained, read_state
-from dgmrl_sumo.errors import UserInputError
-from dgmrl_sumo.files import atomic_write_text
-from dgmrl_sumo.paths import display
+from dgmrl_sumo.core.errors import UserInputError
+from dgmrl_sumo.core.files import atomic_write_text
+from dgmrl_sumo.core.paths import display
 
 STATUS_FILE = "campaign_status.md"
 

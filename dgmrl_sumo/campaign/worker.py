@@ -19,7 +19,7 @@ from contextlib import contextmanager
 from pathlib import Path
 
 from dgmrl_sumo.campaign.spec import RunSpec
-from dgmrl_sumo.files import atomic_write_text
+from dgmrl_sumo.core.files import atomic_write_text
 
 STATE_FILE = "campaign_run.json"
 LOCK_FILE = ".campaign.lock"

@@ -13,7 +13,7 @@ def env_id(scenario: str) -> str:
 
 def register_envs() -> list[str]:
     """Register one env id per catalogue scenario (the shipped four if the catalogue is unreadable)."""
-    from dgmrl_sumo.errors import UserInputError
+    from dgmrl_sumo.core.errors import UserInputError
     from dgmrl_sumo.scenarios.catalogue import scenario_names
 
     try:

@@ -6,7 +6,7 @@ import time
 
 import numpy as np
 
-from dgmrl_sumo.errors import UserInputError
+from dgmrl_sumo.core.errors import UserInputError
 
 
 def _env_steps_per_s(env, steps: int, rng: np.random.Generator, seed: int) -> tuple[float, float, int]:

@@ -9,9 +9,9 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from dgmrl_sumo.errors import UserInputError
+from dgmrl_sumo.core.errors import UserInputError
+from dgmrl_sumo.core.paths import EGO_ROUTES, resolve
 from dgmrl_sumo.observe import BevRenderer, GraphBuilder, RoadLayer, RollingStack, render_topdown
-from dgmrl_sumo.paths import EGO_ROUTES, resolve
 from dgmrl_sumo.scenarios.catalogue import Scenario, check_scenario_files, get_scenario
 from dgmrl_sumo.sim.session import EGO_ID, STEP_LENGTH_S, SumoSession
 

@@ -11,9 +11,9 @@ from pathlib import Path
 
 import numpy as np
 
-from dgmrl_sumo.errors import UserInputError
-from dgmrl_sumo.files import atomic_file
-from dgmrl_sumo.paths import display
+from dgmrl_sumo.core.errors import UserInputError
+from dgmrl_sumo.core.files import atomic_file
+from dgmrl_sumo.core.paths import display
 
 BEV_CHANNELS_PER_FRAME = 3
 FORMAT_VERSION = 1

@@ -11,7 +11,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from dgmrl_sumo.errors import UserInputError
+from dgmrl_sumo.core.errors import UserInputError
 
 
 class Policy(Protocol):

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from dgmrl_sumo.errors import UserInputError
+from dgmrl_sumo.core.errors import UserInputError
 
 SPEED_STEP = 1.0
 

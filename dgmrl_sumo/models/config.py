@@ -5,8 +5,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
-from dgmrl_sumo.config_section import ConfigSection
-from dgmrl_sumo.errors import UserInputError
+from dgmrl_sumo.core.config_section import ConfigSection
+from dgmrl_sumo.core.errors import UserInputError
 
 MODALITIES = ("both", "image", "graph", "kinematic")
 GRAPH_ENCODERS = ("stc_dgnn", "gcn", "gcn_gru")

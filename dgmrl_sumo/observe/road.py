@@ -18,8 +18,8 @@ from pathlib import Path
 import numpy as np
 from PIL import Image, ImageDraw
 
-from dgmrl_sumo.errors import UserInputError
-from dgmrl_sumo.files import atomic_file
+from dgmrl_sumo.core.errors import UserInputError
+from dgmrl_sumo.core.files import atomic_file
 
 _FORMAT_VERSION = 1
 _DEFAULT_LANE_WIDTH = 3.2  # SUMO's default when a lane has no width attribute

@@ -6,9 +6,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from dgmrl_sumo.errors import UserInputError
-from dgmrl_sumo.paths import CATALOGUE_PATH, PROJECT_ROOT, display, resolve
-from dgmrl_sumo.yamlfile import read_yaml
+from dgmrl_sumo.core.errors import UserInputError
+from dgmrl_sumo.core.paths import CATALOGUE_PATH, PROJECT_ROOT, display, resolve
+from dgmrl_sumo.core.yamlfile import read_yaml
 
 DENSITIES = ("low", "medium", "high")
 SPLITS = ("train", "test")
@@ -186,7 +186,7 @@ def check_scenario_files(scenario: Scenario, density: str | None = None, where: 
     if goal_edge_info is not None and scenario.goal_pos > goal_edge_info.length:
         raise UserInputError(f"{where}.goal.pos: {scenario.goal_pos} m is beyond the end of edge {scenario.goal_edge!r}")
     densities = [density] if density else list(scenario.traffic)
-    from dgmrl_sumo.paths import EGO_ROUTES
+    from dgmrl_sumo.core.paths import EGO_ROUTES
 
     for route_file in [scenario.routes_for(d) for d in densities] + [EGO_ROUTES]:
         if not route_file.is_file():

@@ -5,8 +5,8 @@ import os
 import subprocess
 from pathlib import Path
 
-from dgmrl_sumo.errors import UserInputError
-from dgmrl_sumo.paths import NETWORKS_DIR, display
+from dgmrl_sumo.core.errors import UserInputError
+from dgmrl_sumo.core.paths import NETWORKS_DIR, display
 from dgmrl_sumo.sim.session import sumo_binary, sumo_env
 
 

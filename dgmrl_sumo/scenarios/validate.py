@@ -24,8 +24,8 @@ from pathlib import Path
 from typing import NamedTuple
 from xml.parsers import expat
 
-from dgmrl_sumo.errors import UserInputError
-from dgmrl_sumo.paths import display as _display
+from dgmrl_sumo.core.errors import UserInputError
+from dgmrl_sumo.core.paths import display as _display
 
 MAX_FILE_BYTES = 200 * 1024 * 1024
 SNIFF_BYTES = 64 * 1024
@@ -1271,7 +1271,7 @@ def _validate_yaml(path: str | os.PathLike) -> None:
     f, head = _open_checked(path, shown)
     with f:
         data = head + f.read()
-    from dgmrl_sumo.yamlfile import parse_yaml
+    from dgmrl_sumo.core.yamlfile import parse_yaml
 
     try:
         text = data.decode("utf-8")

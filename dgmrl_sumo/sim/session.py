@@ -133,8 +133,8 @@ class SumoSession:
         except self.traci.TraCIException as exc:
             # libsumo only says 'Process Error' here; SUMO's own message went to stderr
             self.close()
-            from dgmrl_sumo.errors import UserInputError
-            from dgmrl_sumo.paths import display
+            from dgmrl_sumo.core.errors import UserInputError
+            from dgmrl_sumo.core.paths import display
 
             files = ", ".join(display(f) for f in [net, *route_files])
             raise UserInputError(f"{display(net)}: SUMO could not load the simulation from {files} ({exc})") from None

@@ -14,9 +14,9 @@ from typing import Any
 
 import yaml
 
-from dgmrl_sumo.errors import UserInputError
-from dgmrl_sumo.paths import EXPERIMENTS_DIR, display
-from dgmrl_sumo.yamlfile import read_yaml
+from dgmrl_sumo.core.errors import UserInputError
+from dgmrl_sumo.core.paths import EXPERIMENTS_DIR, display
+from dgmrl_sumo.core.yamlfile import read_yaml
 
 DEFAULTS_FILE = EXPERIMENTS_DIR / "defaults.yaml"
 RESERVED_FILES = {"defaults", "scenarios"}

@@ -36,8 +36,8 @@ def check_writable(path: str | os.PathLike, option: str, folder: bool = False) -
     """`path` if a file (or with folder=True, a folder) can be written there; otherwise a
     UserInputError naming `option` and the path. Meant to run before any long work; missing
     folders on the way are left for the writer to create."""
-    from dgmrl_sumo.errors import UserInputError
-    from dgmrl_sumo.paths import display
+    from dgmrl_sumo.core.errors import UserInputError
+    from dgmrl_sumo.core.paths import display
 
     p = Path(path)
     shown = f"{option} {display(p)}"

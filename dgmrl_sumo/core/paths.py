@@ -4,7 +4,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-PACKAGE_DIR = Path(__file__).resolve().parent
+PACKAGE_DIR = Path(__file__).resolve().parents[1]  # dgmrl_sumo/
 PROJECT_ROOT = Path(os.environ.get("DGMRL_ROOT", PACKAGE_DIR.parent)).resolve()
 EXPERIMENTS_DIR = PROJECT_ROOT / "experiments"
 CATALOGUE_PATH = EXPERIMENTS_DIR / "scenarios.yaml"

@@ -6,8 +6,8 @@ from typing import Any
 
 import yaml
 
-from dgmrl_sumo.errors import UserInputError
-from dgmrl_sumo.paths import display
+from dgmrl_sumo.core.errors import UserInputError
+from dgmrl_sumo.core.paths import display
 
 MAX_YAML_BYTES = 10_000_000
 

@@ -3,7 +3,7 @@ __version__ = "0.1.0"
 
 
 def _register() -> None:
-    from dgmrl_sumo.envs import register_envs
+    from dgmrl_sumo.envs import register_envs  # the package root registers the gymnasium ids
 
     register_envs()
 

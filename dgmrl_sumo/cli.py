@@ -2,13 +2,15 @@
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from collections.abc import Callable
-from pathlib import Path
+from importlib.metadata import PackageNotFoundError, version
 
+from dgmrl_sumo import __version__
+from dgmrl_sumo.core.config import available_algos
 from dgmrl_sumo.core.errors import UserInputError, WorkerFailed
-from dgmrl_sumo.core.files import check_writable
+from dgmrl_sumo.drivers.reference import REFERENCE_DRIVERS
+from dgmrl_sumo.scenarios.catalogue import scenario_names
 
 EXIT_USER_ERROR = 2
 EXIT_FAILED = 1
@@ -55,10 +57,6 @@ def _count(minimum: int = 1) -> Callable[[str], int]:
 
 def versions() -> str:
     """One line: this package's, torch's and SUMO's versions (no heavy imports)."""
-    from importlib.metadata import PackageNotFoundError, version
-
-    from dgmrl_sumo import __version__
-
     def installed(name: str) -> str:
         try:
             return version(name)
@@ -82,133 +80,16 @@ def _known(kind: str) -> list[str]:
     """Names for help texts: catalogue scenarios, methods of experiments/, reference drivers."""
     try:
         if kind == "scenarios":
-            from dgmrl_sumo.scenarios.catalogue import scenario_names
-
             return scenario_names()
         if kind == "methods":
-            from dgmrl_sumo.core.config import available_algos
-
             return available_algos()
     except UserInputError:  # a broken catalogue must not break --help; commands report it
         return []
-    from dgmrl_sumo.expert import REFERENCE_DRIVERS
-
     return list(REFERENCE_DRIVERS)
 
 
 def _one_of(names: list[str]) -> str:
     return f"one of: {', '.join(names)}" if names else "none found"
-
-
-def _cmd_scenarios(args) -> int:
-    from dgmrl_sumo.scenarios.catalogue import format_table, load_catalogue
-
-    print(format_table(load_catalogue(args.catalogue, check_files=False)))
-    return 0
-
-
-def _cmd_validate(args) -> int:
-    from dgmrl_sumo.scenarios.validate import main_validate
-
-    return main_validate(args.files, net=args.net)
-
-
-def _cmd_nets(args) -> int:
-    from dgmrl_sumo.core.paths import display
-    from dgmrl_sumo.scenarios.netconvert import build_networks
-
-    for path in build_networks(names=args.names or None):
-        print(f"wrote {display(path)}")
-    return 0
-
-
-def _cmd_bench_env(args) -> int:
-    from dgmrl_sumo.envs.bench import bench_env
-
-    result = bench_env(args.scenario, steps=args.steps, workers=args.workers, seed=args.seed)
-    print(json.dumps(result))
-    return 0
-
-
-def _cmd_render(args) -> int:
-    from dgmrl_sumo.render import render_episode
-
-    path = render_episode(scenario=args.scenario, policy=args.policy, run=args.run, out=args.out,
-                          seed=args.seed, split=args.split, max_steps=args.max_steps)
-    print(f"wrote {path}")
-    return 0
-
-
-def _cmd_demos(args) -> int:
-    from dgmrl_sumo.core.paths import display
-    from dgmrl_sumo.expert.demos import record_demos
-    from dgmrl_sumo.pipeline import demos_path
-
-    out = check_writable(args.out or demos_path(args.scenario), "--out")
-    if args.driver == "human":
-        from dgmrl_sumo.expert.human import record_human_demos
-
-        info = record_human_demos(args.scenario, args.episodes, out, seed=args.seed)
-        print(f"wrote {display(out)}: {info['episodes']} successful human episodes")
-        return 0
-    info = record_demos(args.scenario, args.episodes, out, seed=args.seed, driver=args.driver,
-                        progress=not args.quiet)
-    print(f"wrote {display(out)}: {info['episodes']} successful episodes of {info['attempts']} tried, "
-          f"{info['transitions']} (observation, action) pairs")
-    return 0
-
-
-def _cmd_prior(args) -> int:
-    from dgmrl_sumo.core.config import load_config, parse_set
-    from dgmrl_sumo.core.paths import display
-    from dgmrl_sumo.pipeline import ensure_prior
-    from dgmrl_sumo.rollout import iter_episodes, summarise
-
-    overrides = parse_set(args.set or [])
-    overrides["scenario"] = args.scenario
-    if args.seed is not None:
-        overrides.setdefault("prior", {})["seed"] = args.seed
-    config = load_config(args.algo, overrides)
-    import torch
-
-    torch.set_num_threads(int(config["torch_threads"]))
-    _, path, metrics = ensure_prior(config, device="cpu", progress=not args.quiet)
-    result = {"prior": display(path), "train_nll": metrics.get("train_nll"), "heldout_nll": metrics.get("val_nll"),
-              "chosen_round": metrics.get("chosen_round"),
-              "train_traffic_success": metrics.get("train_traffic_success")}
-    if args.export:
-        from dgmrl_sumo.pipeline import export_prior
-
-        result["exported"] = display(export_prior(path, args.scenario))
-    if args.episodes > 0:
-        seeds = list(range(args.episodes))
-        episodes = list(iter_episodes(args.scenario, {"prior": str(path)}, seeds, workers=args.workers,
-                                      env_kwargs={"split": "test"}))
-        result.update({f"prior_{k}": v for k, v in summarise(episodes).items()})
-    print(json.dumps(result))
-    return 0
-
-
-def _cmd_train(args) -> int:
-    from dgmrl_sumo.train import main_train
-
-    if args.out:
-        check_writable(args.out, "--out", folder=True)
-    return main_train(args)
-
-
-def _cmd_export(args) -> int:
-    from dgmrl_sumo.agents.policy import checkpoint_of_run, export_run
-    from dgmrl_sumo.core.paths import display
-    from dgmrl_sumo.evaluate import export_evaluation, run_eval_key
-
-    run, out = Path(args.run), check_writable(args.out, "--out", folder=True)
-    key = run_eval_key(run)[0]  # before the export: exporting in place rewrites the checkpoint
-    export_run(run, out, checkpoint_of_run(run).name)
-    episodes = export_evaluation(run, key, out)
-    print(f"wrote {display(out)}: {checkpoint_of_run(out).name}"
-          + (f" and eval.csv ({episodes} test episodes)" if episodes else " (no stored evaluation to copy)"))
-    return 0
 
 
 def _lazy(module: str, func: str) -> Callable:
@@ -219,27 +100,6 @@ def _lazy(module: str, func: str) -> Callable:
         return getattr(mod, func)(args)
 
     return run
-
-
-def _cmd_plot(args) -> int:
-    from dgmrl_sumo.bench import given_roots
-    from dgmrl_sumo.core.paths import display
-    from dgmrl_sumo.plot import plot_curves
-
-    roots = given_roots(args.runs, args.campaign)
-    for path in plot_curves(roots, Path(args.out) if args.out else None):
-        print(f"wrote {display(path)}")
-    return 0
-
-
-def _cmd_calibrate(args) -> int:
-    from dgmrl_sumo.calibrate import calibrate, format_rows
-
-    rows = calibrate(args.scenarios, args.drivers, episodes=args.episodes, workers=args.workers,
-                     progress=not args.quiet)
-    print(format_rows(rows))
-    print(json.dumps(rows))
-    return 0
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -255,17 +115,17 @@ def build_parser() -> argparse.ArgumentParser:
     p = command("scenarios", "print the scenario catalogue")
     p.add_argument("--catalogue", default=None, metavar="YAML",
                    help="a scenarios.yaml (default: experiments/scenarios.yaml)")
-    p.set_defaults(func=_cmd_scenarios)
+    p.set_defaults(func=_lazy("dgmrl_sumo.scenarios.catalogue", "main_scenarios"))
 
     p = command("validate", "check .net.xml, .rou.xml and scenario yaml files")
     p.add_argument("files", nargs="+", metavar="FILE", help="files to check (.net.xml, .rou.xml, .yaml)")
     p.add_argument("--net", default=None, metavar="NET_XML",
                    help="network to check route files against (default: the net of the same name)")
-    p.set_defaults(func=_cmd_validate)
+    p.set_defaults(func=_lazy("dgmrl_sumo.scenarios.check", "main"))
 
     p = command("nets", "regenerate networks/*.net.xml with netconvert")
     p.add_argument("names", nargs="*", metavar="NAME", help="only these networks, e.g. left_turn (default: all)")
-    p.set_defaults(func=_cmd_nets)
+    p.set_defaults(func=_lazy("dgmrl_sumo.scenarios.netconvert", "main_nets"))
 
     p = command("demos", "record expert demonstrations")
     p.add_argument("--scenario", default="left_turn", help=scenario_help)
@@ -276,7 +136,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "needs pygame)")
     p.add_argument("--out", default=None, metavar="NPZ", help="default: data/<scenario>/demos_expert.npz")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
-    p.set_defaults(func=_cmd_demos)
+    p.set_defaults(func=_lazy("dgmrl_sumo.training.artifacts", "main_demos"))
 
     p = command("prior", "fit the imitative expert prior (K-member ensemble) on demonstrations")
     p.add_argument("--scenario", default="left_turn", help=scenario_help)
@@ -289,7 +149,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--export", action="store_true",
                    help="also copy it to checkpoints/<scenario>/prior.pt, the committed default prior")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
-    p.set_defaults(func=_cmd_prior)
+    p.set_defaults(func=_lazy("dgmrl_sumo.training.artifacts", "main_prior"))
 
     p = command("train", "train a method on a scenario")
     p.add_argument("--scenario", default=None, help=f"{scenario_help} (default: the method's, left_turn)")
@@ -305,7 +165,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--set", action="append", metavar="KEY=VALUE",
                    help="config override, e.g. sac.batch_size=64 (repeatable; keys of experiments/defaults.yaml)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
-    p.set_defaults(func=_cmd_train)
+    p.set_defaults(func=_lazy("dgmrl_sumo.training.launch", "main_train"))
 
     p = command("evaluate", "evaluate a run's best checkpoint on held-out test traffic")
     p.add_argument("--run", required=True, metavar="DIR", help="a training run folder")
@@ -316,13 +176,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--fresh", action="store_true",
                    help="run every episode again instead of reusing stored episodes of the same checkpoint")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
-    p.set_defaults(func=_lazy("dgmrl_sumo.evaluate", "main_evaluate"))
+    p.set_defaults(func=_lazy("dgmrl_sumo.evaluation.evaluate", "main_evaluate"))
 
     p = command("export", "copy a run without optimiser state or replay buffer, with its stored evaluation")
     p.add_argument("--run", required=True, metavar="DIR", help="a training run folder")
     p.add_argument("--out", required=True, metavar="DIR",
                    help="the folder to write (may be --run itself: rewrites its checkpoint slim)")
-    p.set_defaults(func=_cmd_export)
+    p.set_defaults(func=_lazy("dgmrl_sumo.evaluation.evaluate", "main_export"))
 
     campaign_help = "also a campaign's runs (a yaml or a name in experiments/campaigns/), repeatable"
     p = command("bench", "success table of every trained run + reference drivers")
@@ -334,14 +194,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default=None, metavar="DIR", help="where bench.csv and bench.md go (default: results/)")
     p.add_argument("--no-reference", action="store_true", help="skip the expert/constant_speed rows")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
-    p.set_defaults(func=_lazy("dgmrl_sumo.bench", "main_bench"))
+    p.set_defaults(func=_lazy("dgmrl_sumo.report.bench", "main_bench"))
 
     p = command("plot", "training curves (success rate over the last 20 episodes)")
     p.add_argument("--runs", action="append", metavar="DIR",
                    help="folders to search, repeatable (default: runs/ and checkpoints/)")
     p.add_argument("--campaign", action="append", metavar="FILE", help=campaign_help)
     p.add_argument("--out", default=None, metavar="DIR", help="where the PNGs go (default: results/)")
-    p.set_defaults(func=_cmd_plot)
+    p.set_defaults(func=_lazy("dgmrl_sumo.report.plot", "main_plot"))
 
     p = command("campaign", "a grid of runs from one campaign file: run, status, export")
     steps = p.add_subparsers(dest="campaign_command", required=True, parser_class=_Parser, metavar="STEP")
@@ -382,7 +242,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--episodes", type=_count(1), default=100, help="test episodes per scenario and driver")
     p.add_argument("--workers", type=_count(1), default=2, help="worker processes")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
-    p.set_defaults(func=_cmd_calibrate)
+    p.set_defaults(func=_lazy("dgmrl_sumo.report.calibrate", "main_calibrate"))
 
     p = command("bench-train", "training throughput (JSON)")
     p.add_argument("--scenario", default="left_turn", help=scenario_help)
@@ -391,12 +251,20 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--device", default="cpu", choices=["auto", "cpu", "cuda"], help="where the networks run")
     p.add_argument("--n-envs", type=_count(1), default=None, help="environment workers (default: the config's)")
     p.add_argument("--set", action="append", metavar="KEY=VALUE", help="config override (repeatable)")
-    p.set_defaults(func=_lazy("dgmrl_sumo.perf", "main_bench_train"))
+    p.set_defaults(func=_lazy("dgmrl_sumo.perf.train", "main_bench_train"))
 
     p = command("perf", "bench-env and bench-train, one JSON object")
     p.add_argument("--env-steps", type=_count(1), default=3000, help="steps of bench-env")
     p.add_argument("--train-steps", type=_count(1), default=300, help="steps of bench-train")
-    p.set_defaults(func=_lazy("dgmrl_sumo.perf", "main_perf"))
+    p.set_defaults(func=_lazy("dgmrl_sumo.perf.train", "main_perf"))
+
+    p = command("roofline", "FLOPs and achieved GFLOP/s of the learner's updates beside an sgemm (JSON)")
+    p.add_argument("--methods", nargs="+", default=None, metavar="METHOD",
+                   help="sac_kl-family methods to measure (default: dgmrl, eprl, sac_lstm and the three ablations)")
+    p.add_argument("--device", default="cpu", choices=["auto", "cpu", "cuda"], help="where the networks run")
+    p.add_argument("--batch-size", type=_count(1), default=32, help="update batch size")
+    p.add_argument("--threads", type=_count(1), default=2, help="torch threads")
+    p.set_defaults(func=_lazy("dgmrl_sumo.perf.roofline", "main_roofline"))
 
     p = command("soak", "thousands of short episodes, one env and a vector env with workers killed (JSON)")
     p.add_argument("--scenario", default="roundabout_medium", help=scenario_help)
@@ -406,14 +274,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--kill-every", type=_count(1), default=500,
                    help="vector steps between killing a worker (kill -9)")
     p.add_argument("--seed", type=_count(0), default=0, help="random seed of actions and resets")
-    p.set_defaults(func=_lazy("dgmrl_sumo.soak", "main_soak"))
+    p.set_defaults(func=_lazy("dgmrl_sumo.perf.soak", "main_soak"))
 
     p = command("bench-env", "environment throughput (JSON)")
     p.add_argument("--scenario", default="roundabout_medium", help=scenario_help)
     p.add_argument("--steps", type=_count(1), default=3000, help="environment steps timed")
     p.add_argument("--workers", type=_count(1), default=1, help="also time a vector env of this many workers (> 1)")
     p.add_argument("--seed", type=_count(0), default=0, help="random seed")
-    p.set_defaults(func=_cmd_bench_env)
+    p.set_defaults(func=_lazy("dgmrl_sumo.perf.env", "main_bench_env"))
 
     p = command("render", "write a GIF of one episode")
     p.add_argument("--scenario", default="left_turn", help=scenario_help)
@@ -423,7 +291,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=_count(0), default=0, help="reset seed of the episode")
     p.add_argument("--split", default="test", choices=["train", "test"], help="which traffic seeds")
     p.add_argument("--max-steps", type=_count(1), default=None, help="step cap (default: the scenario's)")
-    p.set_defaults(func=_cmd_render)
+    p.set_defaults(func=_lazy("dgmrl_sumo.report.render", "main_render"))
     return parser
 
 

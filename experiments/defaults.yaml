@@ -40,6 +40,9 @@ sac:
   kl_in_value: true       # the KL in V's target (the paper's value penalty); false: actor only (EPRL's tuned variant)
   use_prior: true         # false: plain SAC with entropy regularisation
   auto_entropy: true      # plain SAC only: tune alpha to a target entropy
+  target_entropy: null    # plain SAC: the entropy alpha is tuned to; null: -(action size)
+  alpha_lr: 3.0e-4        # learning rate of log alpha, when alpha is tuned
+  actor_lr: null          # null: lr
   min_std: 0.01
   grad_clip: null
 prior:                    # the expert prior: one per scenario, shared by every KL method and seed

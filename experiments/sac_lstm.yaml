@@ -5,6 +5,7 @@ encoder:
   modalities: kinematic
 sac:
   use_prior: false
+  alpha: 0.1                # the entropy temperature's initial value (auto_entropy tunes it)
   lr: 3.0e-4
 env:
   speed_bonus: 0.01

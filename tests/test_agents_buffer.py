@@ -5,16 +5,12 @@ from collections import deque
 import numpy as np
 import pytest
 import torch
+from conftest import obs_space
 
-from dgmrl_sumo.agents.buffer import ReplayBuffer
+from dgmrl_sumo.buffers.replay import ReplayBuffer
 
 N, F, HW = 4, 3, 6
-SPACE = {
-    "bev": ((9, HW, HW), np.uint8),
-    "node_features": ((7, N, F), np.float32),
-    "adjacency": ((7, N, N), np.float32),
-    "node_mask": ((7, N), np.float32),
-}
+SPACE = obs_space(N, F, HW)
 
 
 class FakeVecEnv:

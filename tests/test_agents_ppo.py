@@ -6,25 +6,24 @@ import copy
 import gymnasium as gym
 import numpy as np
 import pytest
+from conftest import obs_space
+from conftest import random_obs as shared_random_obs
 
 from dgmrl_sumo.agents.common import load_checkpoint
-from dgmrl_sumo.agents.ppo import PPOAgent, PPOConfig, RolloutBuffer, compute_gae, load_ppo_agent
+from dgmrl_sumo.agents.ppo import PPOAgent, PPOConfig, load_ppo_agent
+from dgmrl_sumo.buffers.rollout import RolloutBuffer, compute_gae
 from dgmrl_sumo.core.config import load_config, merge
 from dgmrl_sumo.models import EncoderConfig
 
 HW = 24
-SPACE = {"bev": ((9, HW, HW), np.uint8), "node_features": ((7, 4, 3), np.float32),
-         "adjacency": ((7, 4, 4), np.float32), "node_mask": ((7, 4), np.float32)}
+SPACE = obs_space(4, 3, HW)
 ENC = EncoderConfig(modalities="image", cnn_channels=(4, 8), image_dim=8)
 
 
 
 
 def random_obs(n, rng):
-    return {"bev": rng.integers(0, 256, (n, 9, HW, HW), dtype=np.uint8),
-            "node_features": rng.random((n, 7, 4, 3), dtype=np.float32),
-            "adjacency": rng.random((n, 7, 4, 4), dtype=np.float32),
-            "node_mask": np.ones((n, 7, 4), np.float32)}
+    return shared_random_obs(SPACE, n, rng)
 
 
 def tiny_agent(**kw):
@@ -172,7 +171,7 @@ class StubVectorEnv:
 
 
 def test_trainer_rollout_bootstraps_truncated_steps_from_final_obs(tmp_path):
-    from dgmrl_sumo.agents import ppo_trainer
+    from dgmrl_sumo.training import on_policy as ppo_trainer
 
     config = load_config("ppo")
     config = merge(config, {"device": "cpu", "n_envs": 2, "total_steps": 24, "torch_threads": 1,

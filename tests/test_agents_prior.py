@@ -3,18 +3,14 @@
 import numpy as np
 import pytest
 import torch
+from conftest import obs_space
 
 from dgmrl_sumo.agents import ExpertPrior, PriorConfig
 from dgmrl_sumo.core.errors import UserInputError
 from dgmrl_sumo.models import EncoderConfig
 
 N, F = 4, 3
-SPACE = {
-    "bev": ((9, 12, 12), np.uint8),
-    "node_features": ((7, N, F), np.float32),
-    "adjacency": ((7, N, N), np.float32),
-    "node_mask": ((7, N), np.float32),
-}
+SPACE = obs_space(N, F, 12)
 # no LayerNorm: it bounds the embedding, so members extrapolate alike on this 1-node graph
 ENC = EncoderConfig(modalities="graph", graph_encoder="gcn", graph_hidden=16, feature_norm=False)
 
@@ -44,7 +40,7 @@ def fitted():
     rng = np.random.default_rng(0)
     data = synthetic(600, rng, 0.0, 0.3)
     # low label noise / std floor: with EPRL's 0.1/0.1 the floor dominates on this easy task
-    cfg = PriorConfig(k=5, hidden=(64, 64), lr=2e-3, batch_size=64, label_noise=0.02,
+    cfg = PriorConfig(members=5, hidden=(64, 64), lr=2e-3, batch_size=64, label_noise=0.02,
                       min_std=0.02, seed=0)
     prior = ExpertPrior(SPACE, 2, ENC, cfg)
     before = prior.nll({k: torch.from_numpy(v) for k, v in data.items()}, np.arange(600))[0]
@@ -105,10 +101,10 @@ def test_act_and_save_load_round_trip(fitted, tmp_path):
 
 
 def test_members_have_own_seeds_and_bad_inputs(tmp_path):
-    prior = ExpertPrior(SPACE, 2, ENC, PriorConfig(k=3, hidden=(8,)))
+    prior = ExpertPrior(SPACE, 2, ENC, PriorConfig(members=3, hidden=(8,)))
     w = [next(m.parameters()).detach() for m in prior.members]
     assert not torch.equal(w[0], w[1]) and not torch.equal(w[1], w[2])
-    again = ExpertPrior(SPACE, 2, ENC, PriorConfig(k=3, hidden=(8,)))
+    again = ExpertPrior(SPACE, 2, ENC, PriorConfig(members=3, hidden=(8,)))
     assert torch.equal(next(again.members[0].parameters()), w[0])  # seeded, reproducible
     data = synthetic(10, np.random.default_rng(0), 0, 1)
     with pytest.raises(UserInputError, match="missing keys"):
@@ -131,7 +127,7 @@ def test_mean_heads_linear_residual_and_old_tanh_files(tmp_path):
     obs["node_features"][:, -1, 0, 2] = np.linspace(0.0, 2 / 3, 8)  # speed feature: 0 .. 10 m/s
     nets = {}
     for head in ("linear", "residual", "tanh"):
-        prior = ExpertPrior(SPACE, 2, ENC, PriorConfig(k=1, hidden=(8,), mean_head=head))
+        prior = ExpertPrior(SPACE, 2, ENC, PriorConfig(members=1, hidden=(8,), mean_head=head))
         with torch.no_grad():
             out = prior.members[0].head.out
             out.weight.zero_()

@@ -5,18 +5,16 @@ import io
 import numpy as np
 import pytest
 import torch
+from conftest import obs_space
+from conftest import random_obs as shared_random_obs
 
-from dgmrl_sumo.agents import SACKL, Batch, ExpertPrior, PriorConfig, ReplayBuffer, SACKLConfig
+from dgmrl_sumo.agents import SACKL, ExpertPrior, PriorConfig, SACKLConfig
 from dgmrl_sumo.agents.distributions import kl_diag_gaussians
+from dgmrl_sumo.buffers.replay import Batch, ReplayBuffer
 from dgmrl_sumo.models import EncoderConfig
 
 N, F, HW, B = 5, 4, 24, 32
-SPACE = {
-    "bev": ((9, HW, HW), np.uint8),
-    "node_features": ((7, N, F), np.float32),
-    "adjacency": ((7, N, N), np.float32),
-    "node_mask": ((7, N), np.float32),
-}
+SPACE = obs_space(N, F, HW)
 TINY = dict(cnn_channels=(4, 8), image_dim=16, graph_hidden=8, attention_heads=2, lstm_hidden=8)
 
 
@@ -27,15 +25,7 @@ def tiny_enc(**kw):
 
 
 def random_obs(n, rng):
-    mask = np.ones((n, 7, N), np.float32)
-    mask[:, :, 3:] = rng.random((n, 7, 2)) > 0.5
-    adj = rng.random((n, 7, N, N)).astype(np.float32) * mask[..., None] * mask[..., None, :]
-    return {
-        "bev": rng.integers(0, 256, (n, 9, HW, HW), dtype=np.uint8),
-        "node_features": rng.random((n, 7, N, F), dtype=np.float32) * mask[..., None],
-        "adjacency": adj,
-        "node_mask": mask,
-    }
+    return shared_random_obs(SPACE, n, rng)
 
 
 def fixed_batch(seed=0, n=B):
@@ -50,7 +40,7 @@ def fixed_batch(seed=0, n=B):
 
 def tiny_prior(seed=0, k=2):
     return ExpertPrior(SPACE, 2, tiny_enc(modalities="graph", graph_encoder="gcn"),
-                       PriorConfig(k=k, hidden=(16,), seed=seed))
+                       PriorConfig(members=k, hidden=(16,), seed=seed))
 
 
 @pytest.mark.parametrize("enc,use_prior", [
@@ -60,7 +50,7 @@ def tiny_prior(seed=0, k=2):
 ])
 def test_critic_loss_drops_on_fixed_data(enc, use_prior):
     torch.manual_seed(0)
-    cfg = SACKLConfig(lr=1e-3, hidden=(32, 32), seed=1)
+    cfg = SACKLConfig(lr=1e-3, hidden=(32, 32), seed=1, auto_entropy=False)
     agent = SACKL(SPACE, 2, tiny_enc(**enc), cfg, prior=tiny_prior() if use_prior else None)
     batch = fixed_batch()
     losses = [agent.update(batch) for _ in range(100)]
@@ -99,15 +89,15 @@ def test_auto_alpha_follows_kl_budget_and_entropy_target():
     torch.manual_seed(0)
     batch = fixed_batch(2)
     enc = tiny_enc(modalities="graph", graph_encoder="gcn")
-    hi = SACKL(SPACE, 2, enc, SACKLConfig(auto_alpha=True, kl_target=1e-4, alpha_lr=1e-2,
+    hi = SACKL(SPACE, 2, enc, SACKLConfig(kl_budget=1e-4, alpha_lr=1e-2,
                                           hidden=(16,)), prior=tiny_prior())
-    lo = SACKL(SPACE, 2, enc, SACKLConfig(auto_alpha=True, kl_target=1e4, alpha_lr=1e-2,
+    lo = SACKL(SPACE, 2, enc, SACKLConfig(kl_budget=1e4, alpha_lr=1e-2,
                                           hidden=(16,)), prior=tiny_prior())
     for _ in range(20):
         hi.update(batch)
         lo.update(batch)
     assert hi.alpha > 0.002 > lo.alpha  # KL above its budget raises alpha, below lowers it
-    ent = SACKL(SPACE, 2, enc, SACKLConfig(auto_alpha=True, alpha=1.0, target_entropy=50.0,
+    ent = SACKL(SPACE, 2, enc, SACKLConfig(auto_entropy=True, alpha=1.0, target_entropy=50.0,
                                            alpha_lr=1e-2, hidden=(16,)))
     for _ in range(20):
         ent.update(batch)
@@ -134,7 +124,7 @@ def test_actions_in_box_and_shapes():
 def test_state_dict_round_trip_resumes_exactly():
     torch.manual_seed(0)
     enc = tiny_enc(modalities="both", graph_encoder="stc_dgnn", fusion="attention")
-    cfg = SACKLConfig(lr=1e-3, hidden=(16, 16), auto_alpha=True, seed=4)
+    cfg = SACKLConfig(lr=1e-3, hidden=(16, 16), kl_budget=1.0, seed=4)
     prior = tiny_prior()
     agent = SACKL(SPACE, 2, enc, cfg, prior=prior)
     batch = fixed_batch(3)
@@ -145,7 +135,7 @@ def test_state_dict_round_trip_resumes_exactly():
     buf.seek(0)
     sd = torch.load(buf, weights_only=True)
 
-    other = SACKL(SPACE, 2, enc, SACKLConfig(lr=1e-3, hidden=(16, 16), auto_alpha=True, seed=9),
+    other = SACKL(SPACE, 2, enc, SACKLConfig(lr=1e-3, hidden=(16, 16), kl_budget=1.0, seed=9),
                   prior=prior)
     obs = random_obs(8, np.random.default_rng(5))
     assert not np.allclose(other.act(obs, deterministic=True), agent.act(obs, deterministic=True))
@@ -239,7 +229,7 @@ def test_target_is_polyak_average_and_benchmark_runs():
         torch.testing.assert_close(p_t, 0.75 * p_old + 0.25 * p_new)
     assert not any(p.requires_grad for p in agent.encoder_target.parameters())
 
-    from dgmrl_sumo.agents.perf import benchmark_updates
+    from dgmrl_sumo.perf.update import benchmark_updates
     r = benchmark_updates(tiny_enc(modalities="image"), SPACE, batch_size=4, n_updates=2,
                           prior_k=2, repeats=1, cfg=SACKLConfig(hidden=(8,)))
     assert r["updates_per_s"] > 0 and r["prior_cached"]

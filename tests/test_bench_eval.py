@@ -5,10 +5,12 @@ import numpy as np
 import pytest
 import yaml
 
-from dgmrl_sumo.bench import aggregate, find_runs, format_markdown, mcnemar_exact_p, paired_with_baseline, run_bench
-from dgmrl_sumo.evaluate import read_eval_csv, wilson_interval, write_eval_csv
-from dgmrl_sumo.expert.demos import history_indices, load_demos, save_demos
-from dgmrl_sumo.rollout import EpisodeResult, iter_episodes
+from dgmrl_sumo.buffers.demos import history_indices, load_demos, save_demos
+from dgmrl_sumo.evaluation.evaluate import read_eval_csv, write_eval_csv
+from dgmrl_sumo.evaluation.runs import find_runs
+from dgmrl_sumo.evaluation.stats import aggregate, mcnemar_exact_p, paired_with_baseline, wilson_interval
+from dgmrl_sumo.report.bench import format_markdown, run_bench
+from dgmrl_sumo.rollout.episodes import EpisodeResult, iter_episodes
 
 
 def test_wilson_interval_known_values():
@@ -70,7 +72,7 @@ def _fabricated_run(root, scenario, method, seed, rows):
 
 
 def test_bench_over_fabricated_runs(tmp_path, monkeypatch):
-    import dgmrl_sumo.bench as bench
+    import dgmrl_sumo.report.bench as bench
 
     root = tmp_path / "runs"
     _fabricated_run(root, "left_turn", "dgmrl", 0, [(100, 0.2), (200, 0.5)])
@@ -103,7 +105,7 @@ def test_mcnemar_exact_known_values():
 
 
 def test_paired_comparison_matches_episodes_by_seed(tmp_path, monkeypatch):
-    import dgmrl_sumo.bench as bench
+    import dgmrl_sumo.report.bench as bench
 
     baseline = [_episode(i, i % 2 == 0) for i in range(6)]  # succeeds on 0, 2, 4
     seed_a = [_episode(i, i < 4) for i in reversed(range(6))]  # order must not matter
@@ -130,7 +132,7 @@ def test_markdown_lists_untrained_methods():
 
 
 def test_plot_curves_writes_pngs(tmp_path):
-    from dgmrl_sumo.plot import mean_std_on_grid, plot_curves
+    from dgmrl_sumo.report.plot import mean_std_on_grid, plot_curves
 
     root = tmp_path / "runs"
     _fabricated_run(root, "left_turn", "dgmrl", 0, [(100, 0.2), (200, 0.6)])

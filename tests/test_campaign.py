@@ -15,7 +15,6 @@ import pytest
 import yaml
 from test_train_resume import TINY, assert_same_tensors, log_without_wall_time
 
-from dgmrl_sumo import pipeline
 from dgmrl_sumo.agents.common import load_checkpoint
 from dgmrl_sumo.campaign.runner import export_campaign, run_campaign
 from dgmrl_sumo.campaign.spec import load_campaign
@@ -23,6 +22,7 @@ from dgmrl_sumo.campaign.status import campaign_status
 from dgmrl_sumo.campaign.worker import read_state
 from dgmrl_sumo.cli import main
 from dgmrl_sumo.core.config import parse_set
+from dgmrl_sumo.training import artifacts as pipeline
 
 FAULTS = Path(__file__).parent / "faults"
 STEPS, KILL_AT = 300, 150  # last.pt every 100 steps: the kill comes 50 steps after one
@@ -134,7 +134,7 @@ def test_campaign_runs_to_the_end_then_does_nothing(reference, capsys):
 
 
 def test_export_is_small_and_keeps_the_evaluation(reference, tmp_path, monkeypatch):
-    import dgmrl_sumo.evaluate as evaluate
+    import dgmrl_sumo.evaluation.evaluate as evaluate
 
     written = export_campaign(reference, tmp_path / "checkpoints")
     assert written == [tmp_path / "checkpoints" / "left_turn" / m / "seed0" for m in ("dgmrl", "ppo")]
@@ -231,8 +231,10 @@ def test_campaign_file_by_name_and_storage_option(tmp_path):
 
 
 def test_bench_gives_mean_and_std_over_seeds_and_counts_a_run_once(tmp_path):
-    from dgmrl_sumo.bench import _fmt_rate, aggregate, find_runs
-    from dgmrl_sumo.rollout import EpisodeResult
+    from dgmrl_sumo.evaluation.runs import find_runs
+    from dgmrl_sumo.evaluation.stats import aggregate
+    from dgmrl_sumo.report.bench import _fmt_rate
+    from dgmrl_sumo.rollout.episodes import EpisodeResult
 
     def seed(successes):
         return [EpisodeResult(seed=i, traffic_seed=i, success=i < successes, collision=i >= successes,
@@ -253,7 +255,8 @@ def test_bench_gives_mean_and_std_over_seeds_and_counts_a_run_once(tmp_path):
 
 
 def test_bench_and_plot_read_a_campaigns_runs_first(tmp_path):
-    from dgmrl_sumo.bench import default_roots, given_roots
+    from dgmrl_sumo.evaluation.runs import default_roots
+    from dgmrl_sumo.report.bench import given_roots
 
     path = tiny_campaign(tmp_path)
     assert given_roots(None, [str(path)]) == [tmp_path / "runs"] + default_roots()
@@ -265,6 +268,6 @@ def test_only_the_ray_backend_imports_ray():
     import subprocess
     import sys
 
-    code = ("import sys, dgmrl_sumo.cli, dgmrl_sumo.bench, dgmrl_sumo.plot, dgmrl_sumo.campaign.runner, "
+    code = ("import sys, dgmrl_sumo.cli, dgmrl_sumo.report.bench, dgmrl_sumo.report.plot, dgmrl_sumo.campaign.runner, "
             "dgmrl_sumo.campaign.local; print('ray' in sys.modules)")
     assert subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.strip() == "False"

@@ -119,8 +119,10 @@ def test_bad_options_give_one_line_and_exit_2(args, needle):
 
 
 def test_make_nets_output_loads(tmp_path):
+    from sumo_probe import probe_load_in_subprocess
+
     from dgmrl_sumo.scenarios.netconvert import build_networks
-    from dgmrl_sumo.scenarios.validate import probe_load_in_subprocess, validate_net
+    from dgmrl_sumo.scenarios.validation import validate_net
 
     for name in ("left_turn", "roundabout"):
         for suffix in (".nod.xml", ".edg.xml", ".netccfg"):

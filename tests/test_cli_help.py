@@ -9,7 +9,7 @@ import pytest
 from dgmrl_sumo.cli import build_parser
 from dgmrl_sumo.core.config import available_algos
 from dgmrl_sumo.core.paths import PROJECT_ROOT
-from dgmrl_sumo.expert import REFERENCE_DRIVERS
+from dgmrl_sumo.drivers.reference import REFERENCE_DRIVERS
 from dgmrl_sumo.scenarios.catalogue import scenario_names
 
 
@@ -69,3 +69,4 @@ def test_version_names_package_torch_and_sumo():
     from dgmrl_sumo import __version__
 
     assert proc.stdout.startswith(f"dgmrl-sumo {__version__}, torch {torch.__version__}, SUMO 1.")
+

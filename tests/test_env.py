@@ -6,13 +6,15 @@ import math
 import gymnasium as gym
 import numpy as np
 import pytest
+from conftest import SHIPPED_SCENARIOS
 from gymnasium.utils.env_checker import check_env
 
 import dgmrl_sumo  # noqa: F401 - registers the env ids
 from dgmrl_sumo.core.errors import UserInputError
 from dgmrl_sumo.core.paths import NETWORKS_DIR
-from dgmrl_sumo.envs import SHIPPED_SCENARIOS, env_id
-from dgmrl_sumo.envs.driving_env import DrivingEnv, action_to_controls, controls_to_action
+from dgmrl_sumo.envs import env_id
+from dgmrl_sumo.envs.driving_env import DrivingEnv
+from dgmrl_sumo.envs.spec import action_to_controls, controls_to_action
 
 RED = (255, 0, 0)
 KEYS = ("bev", "node_features", "adjacency", "node_mask")
@@ -259,7 +261,7 @@ def test_two_envs_in_one_process_are_refused_clearly():
 
 
 def test_bench_env_reports_rates():
-    from dgmrl_sumo.envs.bench import bench_env
+    from dgmrl_sumo.perf.env import bench_env
 
     result = bench_env("left_turn", steps=60, workers=1, seed=0)
     assert result["steps"] == 60 and result["steps_per_s"] > 0 and result["sumo_steps_per_s"] > 0
@@ -267,3 +269,29 @@ def test_bench_env_reports_rates():
     assert "load_1min" in result and "vector_speedup" not in result
     with pytest.raises(UserInputError, match="--steps"):
         bench_env("left_turn", steps=0)
+
+
+# ------------------------------------------------------------------------- observation keys per method
+
+def test_an_env_builds_only_the_keys_asked_for():
+    actions = np.tile(np.array([[0.6, 0.0]], np.float32), (30, 1))
+    full, _, _ = run_fixed(DrivingEnv("left_turn", split="test"), 3, actions)
+    env = DrivingEnv("left_turn", split="test", obs_keys=("node_mask", "node_features"))
+    assert tuple(env.observation_space.spaces) == ("node_features", "node_mask")  # in the documented order
+    part, _, _ = run_fixed(env, 3, actions)
+    assert len(part) == len(full) and all(set(o) == {"node_features", "node_mask"} for o in part)
+    for a, b in zip(part, full):  # the same traffic and graphs without drawing the BEV
+        np.testing.assert_array_equal(a["node_features"], b["node_features"])
+        assert env.observation_space.contains(a)
+    with pytest.raises(UserInputError, match="obs_keys"):
+        DrivingEnv("left_turn", obs_keys=("bev", "lidar"))
+
+
+def test_each_method_asks_the_env_for_what_it_reads():
+    from dgmrl_sumo.agents.factory import obs_keys_of
+    from dgmrl_sumo.core.config import load_config
+
+    assert obs_keys_of(load_config("sac_lstm")) == ("node_features", "node_mask")
+    assert obs_keys_of(load_config("ppo")) == ("bev", "node_features")  # image encoder + the speed bonus
+    assert obs_keys_of(load_config("dgmrl")) == KEYS
+    assert obs_keys_of(load_config("eprl")) == KEYS  # the image policy's prior reads the graph too

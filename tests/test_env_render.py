@@ -5,7 +5,7 @@ import pytest
 from PIL import Image
 
 from dgmrl_sumo.core.errors import UserInputError
-from dgmrl_sumo.render import render_episode
+from dgmrl_sumo.report.render import render_episode
 
 
 def test_render_episode_writes_an_animated_gif(tmp_path):

@@ -8,9 +8,9 @@ import shutil
 
 import numpy as np
 import pytest
+from conftest import SHIPPED_SCENARIOS
 
 from dgmrl_sumo.core.paths import NETWORKS_DIR
-from dgmrl_sumo.envs import SHIPPED_SCENARIOS
 from dgmrl_sumo.envs.driving_env import DrivingEnv, _session
 from dgmrl_sumo.observe import RoadLayer
 from dgmrl_sumo.scenarios.netconvert import netconvert

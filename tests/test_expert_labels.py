@@ -3,22 +3,12 @@ labelled (DART / DAgger) recording, and the held-out test traffic."""
 import numpy as np
 import pytest
 
+from dgmrl_sumo.buffers.demos import concat_datasets, load_demos, save_demos
 from dgmrl_sumo.core.errors import UserInputError
-from dgmrl_sumo.envs.driving_env import (
-    MAX_SPEED,
-    DrivingEnv,
-    episode_traffic_seed,
-    lane_change_between,
-)
-from dgmrl_sumo.expert.demos import (
-    PolicyBehaviour,
-    concat_datasets,
-    load_demos,
-    record_demos,
-    record_labelled,
-    save_demos,
-)
-from dgmrl_sumo.expert.drivers import ConstantSpeedDriver
+from dgmrl_sumo.drivers.reference import ConstantSpeedDriver
+from dgmrl_sumo.envs.driving_env import DrivingEnv, episode_traffic_seed, lane_change_between
+from dgmrl_sumo.envs.spec import MAX_SPEED
+from dgmrl_sumo.rollout.record import PolicyBehaviour, record_demos, record_labelled
 from dgmrl_sumo.scenarios.catalogue import load_catalogue
 
 # Two vehicles parked side by side across both lanes of the left turn's approach, 40 m ahead of the
@@ -138,7 +128,8 @@ def test_test_split_has_200_distinct_held_out_traffic_seeds():
 def test_pushed_expert_recording_labels_only_the_experts_own_steps():
     """DART-style pushes: pushed steps are unlabelled, the expert's own steps keep their exact labels
     (the speed SUMO's driver reached), and the pushes really move the ego off the expert's speed."""
-    from dgmrl_sumo.expert.demos import LABELLED, episodes_dataset, record_pushed
+    from dgmrl_sumo.buffers.demos import LABELLED, episodes_dataset
+    from dgmrl_sumo.rollout.record import record_pushed
 
     episodes, results = record_pushed("left_turn", sigma=3.0, seeds=[0, 1, 2], progress=False)
     flags = np.concatenate([e[LABELLED] for e in episodes])

@@ -3,10 +3,10 @@ import numpy as np
 import pytest
 from test_train_resume import TINY
 
-from dgmrl_sumo import pipeline
+from dgmrl_sumo.buffers.demos import load_demos
 from dgmrl_sumo.core.config import load_config, parse_set
 from dgmrl_sumo.core.errors import UserInputError
-from dgmrl_sumo.expert.demos import load_demos
+from dgmrl_sumo.training import artifacts as pipeline
 
 
 def tiny_config(algo="dgmrl", **extra):
@@ -51,7 +51,7 @@ def test_dagger_rounds_grow_the_data_and_choose_on_training_traffic(data_dirs, m
 
 
 def test_demo_digest_ignores_the_zip_container(data_dirs, tmp_path):
-    from dgmrl_sumo.expert.demos import save_demos
+    from dgmrl_sumo.buffers.demos import save_demos
 
     episode = {"actions": [np.zeros(2, np.float32)] * 3, "bev": [np.zeros((3, 4, 4), np.uint8)] * 3}
     save_demos(tmp_path / "a.npz", [episode], {"seed": 0})

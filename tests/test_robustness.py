@@ -11,7 +11,7 @@ import yaml
 
 from dgmrl_sumo.core.errors import UserInputError
 from dgmrl_sumo.core.paths import PROJECT_ROOT
-from dgmrl_sumo.rollout import EpisodeResult
+from dgmrl_sumo.rollout.episodes import EpisodeResult
 
 COMMITTED = PROJECT_ROOT / "checkpoints" / "left_turn" / "dgmrl" / "seed0"
 TIMEOUT_S = 90  # today's hang is endless; a working command answers in seconds
@@ -65,7 +65,7 @@ def test_a_worker_that_cannot_start_fails_the_call(tmp_path):
     run = broken_run(tmp_path / "runs")
     script = textwrap.dedent("""
         import sys
-        import dgmrl_sumo.rollout as rollout
+        import dgmrl_sumo.rollout.episodes as rollout
 
         class NoEnv:
             def close(self):
@@ -99,7 +99,7 @@ def _episodes(seeds, success=lambda s: s % 2 == 0):
 
 
 def test_bench_reports_a_broken_run_in_one_line_and_goes_on(tmp_path):
-    from dgmrl_sumo.evaluate import run_eval_key, write_stored
+    from dgmrl_sumo.evaluation.evaluate import run_eval_key, write_stored
 
     cache = tmp_path / "cache"
     good = _fake_checkpoint_run(tmp_path / "runs", 0)
@@ -118,7 +118,7 @@ def test_bench_reports_a_broken_run_in_one_line_and_goes_on(tmp_path):
 
 
 def test_a_smaller_evaluation_never_replaces_a_larger_one_and_runs_are_not_written(tmp_path, monkeypatch):
-    import dgmrl_sumo.evaluate as evaluate
+    import dgmrl_sumo.evaluation.evaluate as evaluate
 
     run = _fake_checkpoint_run(tmp_path / "runs", 0)
     before = {p: p.read_bytes() for p in run.rglob("*") if p.is_file()}
@@ -146,7 +146,7 @@ def test_a_smaller_evaluation_never_replaces_a_larger_one_and_runs_are_not_writt
 
 
 def test_an_exported_evaluation_serves_its_copy(tmp_path, monkeypatch):
-    import dgmrl_sumo.evaluate as evaluate
+    import dgmrl_sumo.evaluation.evaluate as evaluate
 
     run = _fake_checkpoint_run(tmp_path / "runs", 0)
     store = tmp_path / "store"
@@ -162,7 +162,7 @@ def test_an_exported_evaluation_serves_its_copy(tmp_path, monkeypatch):
 
 
 def test_evaluations_of_another_scenario_definition_are_not_reused(tmp_path):
-    from dgmrl_sumo.evaluate import EvalKey, read_stored, write_stored
+    from dgmrl_sumo.evaluation.evaluate import EvalKey, read_stored, write_stored
 
     key = EvalKey("abc", "left_turn", "scenario-v1")
     write_stored(tmp_path / "e.csv", tmp_path / "e.json", key, {r.seed: r for r in _episodes(range(3))})
@@ -175,7 +175,7 @@ def test_checkpoint_with_weights_that_do_not_fit_is_one_line(tmp_path):
     import torch
 
     from dgmrl_sumo.agents.common import load_checkpoint
-    from dgmrl_sumo.agents.policy import load_policy
+    from dgmrl_sumo.drivers.learned import load_policy
 
     ck = load_checkpoint(COMMITTED / "checkpoints" / "last.pt")
     nets = ck["agent"]["nets"]
@@ -216,7 +216,7 @@ def test_an_unwritable_output_is_one_line_before_any_work(tmp_path, blocker, arg
 
 
 def test_plot_skips_a_broken_training_log_and_draws_the_rest(tmp_path, capsys):
-    from dgmrl_sumo.plot import plot_curves
+    from dgmrl_sumo.report.plot import plot_curves
 
     good, bad = _fake_checkpoint_run(tmp_path / "runs", 0), _fake_checkpoint_run(tmp_path / "runs", 1)
     (good / "training_log.csv").write_text("step,success_rate_20\n100,0.2\n200,0.5\n")

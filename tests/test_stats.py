@@ -1,12 +1,12 @@
-"""IQM and stratified-bootstrap intervals (dgmrl_sumo.stats) and their use in bench (issue 14, item 8)."""
+"""IQM and stratified-bootstrap intervals (dgmrl_sumo.evaluation.stats) and their use in bench (issue 14, item 8)."""
 import math
 
 import numpy as np
 import pytest
 
-from dgmrl_sumo.bench import aggregate, format_markdown, iqm_of_seeds
-from dgmrl_sumo.rollout import EpisodeResult
-from dgmrl_sumo.stats import iqm, stratified_bootstrap_ci
+from dgmrl_sumo.evaluation.stats import aggregate, iqm, iqm_of_seeds, stratified_bootstrap_ci
+from dgmrl_sumo.report.bench import format_markdown
+from dgmrl_sumo.rollout.episodes import EpisodeResult
 
 
 def test_iqm_cuts_a_quarter_from_each_end():

@@ -5,25 +5,21 @@ import argparse
 
 import numpy as np
 import pytest
+from conftest import TINY as TINY_BASE
 
-from dgmrl_sumo import pipeline
 from dgmrl_sumo.agents.common import load_checkpoint
-from dgmrl_sumo.agents.perf import random_obs
-from dgmrl_sumo.agents.policy import load_policy
 from dgmrl_sumo.core.config import available_algos
-from dgmrl_sumo.train import LOG_COLUMNS, Trainer, config_from_args
+from dgmrl_sumo.drivers.learned import load_policy
+from dgmrl_sumo.perf.update import random_obs
+from dgmrl_sumo.training import artifacts as pipeline
+from dgmrl_sumo.training.base import LOG_COLUMNS
+from dgmrl_sumo.training.launch import config_from_args
+from dgmrl_sumo.training.off_policy import Trainer
 
 ALGOS = ["dgmrl", "eprl", "sac_lstm", "ppo", "gail", "dgmrl_gcn", "dgmrl_gcn_gru", "dgmrl_concat"]
 STEPS = 200
-TINY = ["encoder.cnn_channels=[4,8,8,8]", "encoder.image_dim=16", "encoder.graph_hidden=8",
-        "encoder.attention_heads=2", "encoder.lstm_hidden=8", "torch_threads=1", "n_envs=1", "env.max_steps=100",
-        "log.checkpoint_every=100",
-        "sac.warmup_steps=150", "sac.batch_size=8", "sac.hidden=[32,32]", "sac.buffer_size=1000",
-        "prior.members=2", "prior.epochs=1", "prior.demo_episodes=2", "prior.hidden=[16]",
-        "prior.dagger_rounds=1", "prior.dagger_episodes=1", "prior.pushed_episodes=1", "prior.encoder.cnn_channels=[4,8,8,8]",
-        "prior.encoder.image_dim=16", "prior.encoder.graph_hidden=8", "prior.encoder.attention_heads=2",
-        "ppo.rollout_steps=64", "ppo.minibatch_size=32", "ppo.epochs=2", "ppo.hidden=[16]",
-        "gail.demo_episodes=2", "gail.minibatch_size=32", "gail.disc_epochs=1", "gail.hidden=[16]"]
+TINY = TINY_BASE + ["encoder.lstm_hidden=8", "env.max_steps=100", "sac.warmup_steps=150", "gail.demo_episodes=2",
+                    "gail.minibatch_size=32", "gail.disc_epochs=1", "gail.hidden=[16]"]
 ENCODERS = {"dgmrl": ("both", "stc_dgnn", "attention"), "eprl": ("image",), "sac_lstm": ("kinematic",),
             "ppo": ("image",), "gail": ("image",), "dgmrl_gcn": ("both", "gcn", "attention"),
             "dgmrl_gcn_gru": ("both", "gcn_gru", "attention"), "dgmrl_concat": ("both", "stc_dgnn", "concat")}
@@ -48,7 +44,7 @@ def train_args(algo, out, steps, resume=False, extra=()):
 
 def run_trainer(algo, out, steps, resume=False):
     """What main_train does, keeping the trainer (and its agent) for inspection."""
-    from dgmrl_sumo.agents.ppo_trainer import PPOTrainer
+    from dgmrl_sumo.training.on_policy import PPOTrainer
 
     config, run_dir = config_from_args(train_args(algo, out, steps, resume))
     cls = PPOTrainer if config["family"] == "ppo" else Trainer
@@ -95,7 +91,7 @@ def test_method_trains_and_its_checkpoint_acts_the_same(algo, tmp_path, tmp_data
 def test_evaluate_a_trained_run_twice_gives_the_same_eval_csv(tmp_data, tmp_path):
     """evaluate --run DIR on held-out traffic: same checkpoint and seeds, same stored eval.csv (any
     workers), and nothing written into the run folder."""
-    from dgmrl_sumo.evaluate import evaluate_run, run_eval_key
+    from dgmrl_sumo.evaluation.evaluate import evaluate_run, run_eval_key
     from dgmrl_sumo.scenarios.catalogue import get_scenario
 
     run, store = tmp_path / "run", tmp_path / "store"
@@ -111,7 +107,7 @@ def test_evaluate_a_trained_run_twice_gives_the_same_eval_csv(tmp_data, tmp_path
 
 
 def test_exported_run_acts_like_the_original(tmp_data, tmp_path):
-    from dgmrl_sumo.agents.policy import checkpoint_of_run, export_run
+    from dgmrl_sumo.agents.run_files import checkpoint_of_run, export_run
 
     run = tmp_path / "run"
     run_trainer("dgmrl", run, STEPS)

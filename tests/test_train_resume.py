@@ -9,18 +9,13 @@ import argparse
 import numpy as np
 import pytest
 import torch
+from conftest import TINY as TINY_BASE
 
-from dgmrl_sumo import pipeline
 from dgmrl_sumo.agents.common import load_checkpoint
-from dgmrl_sumo.train import main_train
+from dgmrl_sumo.training import artifacts as pipeline
+from dgmrl_sumo.training.launch import main_train
 
-TINY = ["encoder.cnn_channels=[4,8,8,8]", "encoder.image_dim=16", "encoder.graph_hidden=8",
-        "encoder.attention_heads=2", "torch_threads=1", "n_envs=1", "env.max_steps=90", "log.checkpoint_every=100",
-        "sac.warmup_steps=60", "sac.batch_size=8", "sac.hidden=[32,32]", "sac.buffer_size=1000",
-        "prior.members=2", "prior.epochs=1", "prior.demo_episodes=2", "prior.hidden=[16]",
-        "prior.dagger_rounds=1", "prior.dagger_episodes=1", "prior.pushed_episodes=1", "prior.encoder.cnn_channels=[4,8,8,8]",
-        "prior.encoder.image_dim=16", "prior.encoder.graph_hidden=8", "prior.encoder.attention_heads=2",
-        "ppo.rollout_steps=64", "ppo.minibatch_size=32", "ppo.epochs=2", "ppo.hidden=[16]"]
+TINY = TINY_BASE + ["env.max_steps=90", "sac.warmup_steps=60"]
 N = {"dgmrl": 240, "ppo": 400}
 
 

@@ -11,10 +11,13 @@ import time
 from pathlib import Path
 
 import pytest
+import sumo_probe
 
 from dgmrl_sumo.core.errors import UserInputError
 from dgmrl_sumo.core.paths import display
-from dgmrl_sumo.scenarios import validate as V
+from dgmrl_sumo.scenarios import check
+from dgmrl_sumo.scenarios import validation as V
+from dgmrl_sumo.scenarios.validation import xml_reader
 
 ROOT = Path(__file__).resolve().parents[1]
 BAD = Path(__file__).resolve().parent / "data" / "bad"
@@ -110,7 +113,7 @@ def empty_routes(good_net) -> Path:
 
 
 def _run(capsys, paths, net=None) -> tuple[int, str, str]:
-    rc = V.main_validate([str(p) for p in paths], net=str(net) if net else None)
+    rc = check.main_validate([str(p) for p in paths], net=str(net) if net else None)
     captured = capsys.readouterr()
     return rc, captured.out, captured.err
 
@@ -215,7 +218,7 @@ BAD_CASES = [
     ("stop_unknown_lane.rou.xml", "line 7: stop: lane 'CE_5' is not in the network"),
     ("from_junction.rou.xml", "'fromJunction' is not supported"),
     ("vehicle_bad_id.rou.xml", "vehicle id 'car;1' contains characters SUMO does not allow"),
-    # yaml (the scenario catalogue's checks when present, else a safe yaml parse)
+    # yaml (the scenario catalogue's checks)
     ("bad.yaml", "line 4"),
     ("list.yaml", ""),
     ("binary.yaml", "binary file"),
@@ -232,7 +235,7 @@ def test_bad_file_gives_one_line(name, expected, good_net, capsys):
     net = good_net if name.endswith(".rou.xml") else None
     rc, out, err = _run(capsys, [path], net)
     _assert_one_line(rc, out, err, path, expected)
-    assert V.validate_files([path], net=net) == [err.strip()]
+    assert check.validate_files([path], net=net) == [err.strip()]
 
 
 # Files SUMO itself refuses (or crashes on: net_no_version): so these rejections are not over-strict.
@@ -248,9 +251,9 @@ SUMO_ALSO_REJECTS = [
 def test_sumo_rejects_them_too(name, good_net, empty_routes):
     path = BAD / name
     if name.endswith(".net.xml"):
-        reason = V.probe_load_in_subprocess(path, [empty_routes], timeout=60)
+        reason = sumo_probe.probe_load_in_subprocess(path, [empty_routes], timeout=60)
     else:
-        reason = V.probe_load_in_subprocess(good_net, [path], timeout=60)
+        reason = sumo_probe.probe_load_in_subprocess(good_net, [path], timeout=60)
     assert reason is not None and reason.startswith(("Error:", "SUMO crashed")), reason
     assert "\n" not in reason
 
@@ -259,7 +262,7 @@ def test_sumo_rejects_them_too(name, good_net, empty_routes):
 def test_nets_that_crash_sumo_are_caught(name, empty_routes, capsys):
     """SUMO 1.28 segfaults on these hand-edited nets: validation must stop them first."""
     path = BAD / name
-    reason = V.probe_load_in_subprocess(path, [empty_routes], timeout=60)
+    reason = sumo_probe.probe_load_in_subprocess(path, [empty_routes], timeout=60)
     assert reason is not None  # "SUMO crashed (signal 11, SIGSEGV)" with SUMO 1.28
     rc, out, err = _run(capsys, [path])
     _assert_one_line(rc, out, err, path, "is not the 'via' of any connection")
@@ -343,7 +346,7 @@ def test_route_without_matching_name_tries_every_net(good_net, good_routes, tmp_
 
 
 def test_good_files_load_in_sumo(good_net, good_routes):
-    assert V.probe_load_in_subprocess(good_net, [good_routes], timeout=60) is None
+    assert sumo_probe.probe_load_in_subprocess(good_net, [good_routes], timeout=60) is None
 
 
 NETGENERATE_VARIANTS = {
@@ -364,7 +367,7 @@ def test_generated_net_variants_are_accepted(variant, tmp_path, empty_routes):
     assert info.normal_edges
     if variant == "pedestrians":
         assert {"crossing", "walkingarea"} <= {e.function for e in info.edges.values()}
-    assert V.probe_load_in_subprocess(net, [empty_routes], timeout=60) is None
+    assert sumo_probe.probe_load_in_subprocess(net, [empty_routes], timeout=60) is None
 
 
 def test_custom_length_and_3d_shapes_are_accepted(tmp_path):
@@ -408,7 +411,7 @@ def test_truncated_net_rejected_with_line(fraction, good_net, tmp_path, capsys):
 
 
 def test_size_cap(good_net, monkeypatch, capsys):
-    monkeypatch.setattr(V, "MAX_FILE_BYTES", 1000)
+    monkeypatch.setattr(xml_reader, "MAX_FILE_BYTES", 1000)
     rc, out, err = _run(capsys, [good_net])
     _assert_one_line(rc, out, err, good_net, "file too large")
 
@@ -477,21 +480,18 @@ def test_unexpected_exception_becomes_one_line(good_net, monkeypatch, capsys):
 
 
 def test_no_files(capsys):
-    assert V.main_validate([]) == 2
+    assert check.main_validate([]) == 2
     assert capsys.readouterr().err.strip() == "validate: no files given"
 
 
 # -- yaml ---------------------------------------------------------------------------------------------
 
 
-def test_yaml_fallback_without_catalogue(tmp_path, monkeypatch, capsys):
-    real_find_spec = V.importlib.util.find_spec
-    monkeypatch.setattr(V.importlib.util, "find_spec",
-                        lambda name: None if name.endswith(".catalogue") else real_find_spec(name))
+def test_yaml_is_checked_as_a_catalogue(tmp_path, capsys):
     rc, out, err = _run(capsys, [BAD / "bad.yaml"])
     _assert_one_line(rc, out, err, BAD / "bad.yaml", "line 4: expected ',' or ']'")
     rc, out, err = _run(capsys, [BAD / "list.yaml"])
-    _assert_one_line(rc, out, err, BAD / "list.yaml", "expected a YAML mapping at the top, got list")
+    _assert_one_line(rc, out, err, BAD / "list.yaml", "must hold one top-level key 'scenarios'")
     unsafe = tmp_path / "unsafe.yaml"
     unsafe.write_text('scenarios: !!python/object/apply:os.system ["echo pwned"]\n')
     rc, out, err = _run(capsys, [unsafe])
@@ -505,15 +505,15 @@ def test_yaml_fallback_without_catalogue(tmp_path, monkeypatch, capsys):
 
 
 def test_probe_reports_sumo_error(empty_routes):
-    reason = V.probe_load_in_subprocess(BAD / "connection_unknown_edge.net.xml", [empty_routes], timeout=60)
+    reason = sumo_probe.probe_load_in_subprocess(BAD / "connection_unknown_edge.net.xml", [empty_routes], timeout=60)
     assert reason == "Error: Unknown from-edge 'AX' in connection."
 
 
 def test_probe_reports_crash_and_timeout(good_net, monkeypatch):
-    monkeypatch.setattr(V, "_PROBE_CODE", "import os, signal; os.kill(os.getpid(), signal.SIGSEGV)")
-    assert V.probe_load_in_subprocess(good_net) == "SUMO crashed (signal 11, SIGSEGV)"
-    monkeypatch.setattr(V, "_PROBE_CODE", "import time; time.sleep(30)")
-    assert V.probe_load_in_subprocess(good_net, timeout=0.5) == "SUMO did not load the files within 0.5 s"
+    monkeypatch.setattr(sumo_probe, "_PROBE_CODE", "import os, signal; os.kill(os.getpid(), signal.SIGSEGV)")
+    assert sumo_probe.probe_load_in_subprocess(good_net) == "SUMO crashed (signal 11, SIGSEGV)"
+    monkeypatch.setattr(sumo_probe, "_PROBE_CODE", "import time; time.sleep(30)")
+    assert sumo_probe.probe_load_in_subprocess(good_net, timeout=0.5) == "SUMO did not load the files within 0.5 s"
 
 
 # -- the command line -----------------------------------------------------------------------------
@@ -559,13 +559,13 @@ def _shipped_pairs():
 def test_shipped_network_validates_and_loads(net, empty_routes):
     info = V.validate_net(net)
     assert info.normal_edges
-    assert V.probe_load_in_subprocess(net, [empty_routes], timeout=60) is None
+    assert sumo_probe.probe_load_in_subprocess(net, [empty_routes], timeout=60) is None
 
 
 @pytest.mark.parametrize("net, route", _shipped_pairs())
 def test_shipped_routes_validate_and_load(net, route):
     V.validate_routes(route, V.validate_net(net), net)
-    assert V.probe_load_in_subprocess(net, [route], timeout=60) is None
+    assert sumo_probe.probe_load_in_subprocess(net, [route], timeout=60) is None
 
 
 def _sumo_samples():
@@ -594,6 +594,6 @@ def test_sumo_sample_files_validate():
 
 def test_validate_files_takes_a_netinfo(good_net, good_routes):
     net = V.validate_net(good_net)
-    assert V.validate_files([good_routes], net=net) == []
-    errors = V.validate_files([BAD / "disconnected.rou.xml", good_routes], net=net)
+    assert check.validate_files([good_routes], net=net) == []
+    errors = check.validate_files([BAD / "disconnected.rou.xml", good_routes], net=net)
     assert len(errors) == 1 and errors[0].startswith(display(BAD / "disconnected.rou.xml") + ": line 5: ")

@@ -1,7 +1,6 @@
 """Learning algorithms: frame-deduplicated replay buffer, Gaussian helpers, the expert prior
 ensemble (paper eqs. 8-12) and SAC with KL to the prior (eqs. 13-19; plain SAC without one)."""
 
-from dgmrl_sumo.agents.buffer import Batch, ReplayBuffer
 from dgmrl_sumo.agents.distributions import (
     gaussian_entropy,
     gaussian_log_prob,
@@ -11,6 +10,7 @@ from dgmrl_sumo.agents.distributions import (
 )
 from dgmrl_sumo.agents.prior import ExpertPrior, PriorConfig
 from dgmrl_sumo.agents.sac_kl import SACKL, SACKLConfig
+from dgmrl_sumo.buffers.replay import Batch, ReplayBuffer
 
 __all__ = [
     "Batch",

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import os
+import pickle
+import zipfile
 from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any
@@ -11,7 +13,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from dgmrl_sumo.agents.buffer import space_spec
+from dgmrl_sumo.buffers.replay import space_spec
 from dgmrl_sumo.core.errors import UserInputError
 from dgmrl_sumo.core.files import atomic_file
 from dgmrl_sumo.core.paths import display
@@ -89,8 +91,6 @@ def load_checkpoint(path: str | os.PathLike, device: torch.device | str = "cpu")
 
 def _why_unreadable(path: Path, error: Exception) -> str:
     """A short reason for torch.load's failure (its own message is a page of advice)."""
-    import pickle
-    import zipfile
 
     if not zipfile.is_zipfile(path):
         return "damaged or truncated, or not a torch file"

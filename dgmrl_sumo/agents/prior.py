@@ -31,7 +31,7 @@ from dgmrl_sumo.agents.distributions import gaussian_nll, mixture_moments
 from dgmrl_sumo.core.config_section import ConfigSection
 from dgmrl_sumo.core.device import resolve_device
 from dgmrl_sumo.core.errors import UserInputError
-from dgmrl_sumo.envs.driving_env import MAX_SPEED
+from dgmrl_sumo.envs.spec import MAX_SPEED
 from dgmrl_sumo.models import EncoderConfig, build_encoder
 from dgmrl_sumo.models.heads import GaussianPolicyHead
 from dgmrl_sumo.observe.graph import FEATURE_MAX_SPEED, SPEED_FEATURE
@@ -42,11 +42,12 @@ MEAN_HEADS = ("linear", "tanh", "residual")
 
 @dataclass
 class PriorConfig(ConfigSection):
-    """Ensemble and training settings (EPRL defaults)."""
+    """The ensemble's own settings of the `prior:` block, under the yaml's names (the block's data
+    settings, PIPELINE_KEYS, belong to training.artifacts)."""
 
     SECTION = "prior"
 
-    k: int = 5
+    members: int = 5  # K, the ensemble size (paper eqs. 11-12)
     lr: float = 3e-4
     batch_size: int = 32
     epochs: int = 100
@@ -60,7 +61,7 @@ class PriorConfig(ConfigSection):
 
     def __post_init__(self) -> None:
         self.hidden = tuple(int(h) for h in self.hidden)
-        for name in ("k", "batch_size"):
+        for name in ("members", "batch_size"):
             if int(getattr(self, name)) < 1:
                 raise UserInputError(f"prior.{name}: must be >= 1, got {getattr(self, name)!r}")
         if self.epochs < 0 or self.lr <= 0 or self.label_noise < 0 or self.min_std < 0:
@@ -117,7 +118,7 @@ class ExpertPrior(nn.Module):
         self.cfg = cfg or PriorConfig()
         self.device = resolve_device(device)
         members = []
-        for i in range(self.cfg.k):
+        for i in range(self.cfg.members):
             with torch.random.fork_rng(devices=[]):
                 torch.manual_seed(self._member_seed(i))
                 members.append(PriorMember(self.encoder_cfg, self.spec, self.act_dim, self.cfg))
@@ -195,6 +196,17 @@ class ExpertPrior(nn.Module):
         self.train(was_training)
         return mix / len(idx), (per / len(idx)).tolist()
 
+    def fit_step(self, member: nn.Module, opt: torch.optim.Optimizer, obs: Mapping[str, torch.Tensor],
+                 actions: torch.Tensor, noise: torch.Tensor) -> torch.Tensor:
+        """One gradient step of one member on a minibatch: Gaussian NLL of the noisy labels (eq. 10)."""
+        mean, std = member(obs)
+        noisy = (actions + self.cfg.label_noise * noise).clamp(-1.0, 1.0)  # labels stay valid actions
+        loss = gaussian_nll(noisy, mean, std).mean()
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        opt.step()
+        return loss.detach()
+
     def fit(self, dataset: Mapping[str, np.ndarray], epochs: int | None = None,
             val_fraction: float = 0.1,
             progress: Callable[[int, int, float], None] | None = None) -> dict[str, Any]:
@@ -236,13 +248,8 @@ class ExpertPrior(nn.Module):
                     obs = {k: data[k][j] for k in self.obs_keys}
                     a = data["actions"][j]
                     noise = torch.randn(a.shape, generator=gen).to(self.device)
-                    mean, std = member(obs)
-                    noisy = (a + self.cfg.label_noise * noise).clamp(-1.0, 1.0)  # labels stay valid actions
-                    loss = gaussian_nll(noisy, mean, std).mean()
-                    opt.zero_grad(set_to_none=True)
-                    loss.backward()
-                    opt.step()
-                    total += float(loss.detach()) * len(j)
+                    loss = self.fit_step(member, opt, obs, a, noise)
+                    total += float(loss) * len(j)
                     count += len(j)
                 member_hist.append(total / max(count, 1))
                 if progress is not None:
@@ -280,8 +287,10 @@ class ExpertPrior(nn.Module):
         if not isinstance(ck, dict) or ck.get("format") != FORMAT:
             raise UserInputError(f"{path}: not an expert-prior file (format {FORMAT})")
         config = {"mean_head": "tanh", **ck["config"]}  # files from before mean_head: tanh means
+        if "k" in config:  # files from before the field took the yaml's name
+            config["members"] = config.pop("k")
         prior = cls(ck["obs_spec"], ck["act_dim"], EncoderConfig.from_dict(ck["encoder"]),
-                    PriorConfig(**config), device)
+                    PriorConfig.from_dict(config), device)
         for m, sd in zip(prior.members, ck["members"]):
             m.load_state_dict(sd)
         prior.fit_metrics = ck.get("fit_metrics", {})

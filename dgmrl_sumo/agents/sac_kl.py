@@ -12,7 +12,7 @@ Losses for a batch (s, a, r, s', d) with d = terminated (truncated steps bootstr
 
 with P(s) = KL(pi(.|s) || prior(.|s)) in closed form between diagonal Gaussians (prior mode) or
 P(s) = log pi(a|s) (entropy mode). alpha is fixed (EPRL: 0.002) or tuned: to a KL budget
-(``kl_target``) in prior mode, to ``target_entropy`` in entropy mode.
+(``kl_budget``) in prior mode, to ``target_entropy`` in entropy mode (``auto_entropy``).
 
 Actions. Prior mode: the policy is an unsquashed Gaussian whose mean is tanh-bounded (so the KL to
 the Gaussian prior stays exact); sampled actions are clipped to [-1, 1] before they reach the env,
@@ -41,7 +41,6 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from dgmrl_sumo.agents.buffer import Batch
 from dgmrl_sumo.agents.common import (
     graph_dims,
     make_adam,
@@ -53,6 +52,7 @@ from dgmrl_sumo.agents.common import (
 )
 from dgmrl_sumo.agents.distributions import gaussian_log_prob, kl_diag_gaussians
 from dgmrl_sumo.agents.prior import ExpertPrior
+from dgmrl_sumo.buffers.replay import Batch
 from dgmrl_sumo.core.config_section import ConfigSection
 from dgmrl_sumo.core.device import resolve_device
 from dgmrl_sumo.core.errors import UserInputError
@@ -65,46 +65,65 @@ LOG_STD_MIN, LOG_STD_MAX = -5.0, 2.0
 
 @dataclass
 class SACKLConfig(ConfigSection):
-    """Hyper-parameters (paper / EPRL defaults). ``buffer_size``, ``warmup_steps`` and
-    ``updates_per_step`` are read by the trainer."""
+    """The `sac:` block of a config, field for field (experiments/defaults.yaml documents each key;
+    ``squash`` and ``seed`` are set by code). ``buffer_size``, ``warmup_steps``,
+    ``updates_per_step`` and ``use_prior`` are read by the trainer."""
 
-    SECTION = "agent"
+    SECTION = "sac"
 
     lr: float = 5e-5
     actor_lr: float | None = None  # None: same as lr
     gamma: float = 0.99
     tau: float = 5e-3
     batch_size: int = 32
-    buffer_size: int = 20_000
+    buffer_size: int = 200_000
     warmup_steps: int = 5_000
     updates_per_step: int = 1
-    alpha: float = 0.002  # initial value when auto_alpha
-    auto_alpha: bool = False
-    kl_target: float = 1.0  # KL budget (nats per step) for auto alpha with a prior
-    target_entropy: float | None = None  # entropy mode, auto alpha; None: -act_dim
-    alpha_lr: float = 3e-4
-    kl_in_value: bool = True  # False: the KL regularises the actor only, V learns the task's value
     hidden: tuple[int, ...] = (256, 256)
-    min_std: float = 1e-2
-    squash: bool | None = None  # None: True without a prior, False with one
     actor_encoder: str = "detached"  # "detached" critic features or "separate" encoder
+    alpha: float = 0.002  # the KL (or entropy) weight; the initial value when it is tuned
+    kl_budget: float | None = None  # with a prior: tune alpha so that the KL stays near this (nats per step)
+    kl_in_value: bool = True  # False: the KL regularises the actor only, V learns the task's value
+    use_prior: bool = True
+    auto_entropy: bool = True  # without a prior: tune alpha to target_entropy
+    target_entropy: float | None = None  # None: -act_dim
+    alpha_lr: float = 3e-4
+    min_std: float = 1e-2
     grad_clip: float | None = None  # max grad norm per optimiser, None = off
+    squash: bool | None = None  # None: True without a prior, False with one
     seed: int = 0
 
     def __post_init__(self) -> None:
         self.hidden = tuple(int(h) for h in self.hidden)
         if self.actor_encoder not in ("detached", "separate"):
-            raise UserInputError(f"agent.actor_encoder: unknown value {self.actor_encoder!r} "
+            raise UserInputError(f"sac.actor_encoder: unknown value {self.actor_encoder!r} "
                                  "(choose from 'detached', 'separate')")
-        if self.alpha <= 0 and self.auto_alpha:
-            raise UserInputError("agent.alpha: must be > 0 with auto_alpha")
         if self.alpha < 0:
-            raise UserInputError(f"agent.alpha: must be >= 0, got {self.alpha}")
+            raise UserInputError(f"sac.alpha: must be >= 0, got {self.alpha}")
+        if self.alpha == 0 and (self.kl_budget is not None or (not self.use_prior and self.auto_entropy)):
+            raise UserInputError("sac.alpha: must be > 0 when it is tuned (kl_budget, auto_entropy)")
+        if self.kl_budget is not None and self.kl_budget <= 0:
+            raise UserInputError(f"sac.kl_budget: must be > 0 or null, got {self.kl_budget}")
         if not 0 < self.tau <= 1 or not 0 <= self.gamma <= 1:
-            raise UserInputError("agent: need 0 < tau <= 1 and 0 <= gamma <= 1")
+            raise UserInputError("sac: need 0 < tau <= 1 and 0 <= gamma <= 1")
         for name in ("batch_size", "buffer_size", "updates_per_step"):
             if int(getattr(self, name)) < 1:
-                raise UserInputError(f"agent.{name}: must be >= 1, got {getattr(self, name)!r}")
+                raise UserInputError(f"sac.{name}: must be >= 1, got {getattr(self, name)!r}")
+
+    def tunes_alpha(self, with_prior: bool) -> bool:
+        """Whether alpha is learned: to the KL budget with a prior, to the entropy target without."""
+        return self.kl_budget is not None if with_prior else self.auto_entropy
+
+    @classmethod
+    def from_saved(cls, data: Mapping[str, Any], with_prior: bool) -> SACKLConfig:
+        """A config saved in a checkpoint, also one from before the fields took the yaml's names
+        (auto_alpha, kl_target)."""
+        data = dict(data)
+        if "auto_alpha" in data:
+            auto, budget = data.pop("auto_alpha"), data.pop("kl_target", 1.0)
+            data.update(use_prior=with_prior, kl_budget=budget if auto and with_prior else None,
+                        auto_entropy=bool(auto) and not with_prior)
+        return cls.from_dict(data)
 
 
 class SquashedGaussianHead(nn.Module):
@@ -142,7 +161,7 @@ class SACKL:
         self.prior = prior
         self.squash = (prior is None) if self.cfg.squash is None else bool(self.cfg.squash)
         if prior is not None and self.squash:
-            raise UserInputError("agent.squash: the KL to the prior needs an unsquashed policy")
+            raise UserInputError("sac.squash: the KL to the prior needs an unsquashed policy")
         if prior is not None:
             if prior.act_dim != self.act_dim:
                 raise UserInputError(f"prior: act_dim {prior.act_dim} != {self.act_dim}")
@@ -181,11 +200,12 @@ class SACKL:
         self.actor_params = [p for m in actor_mods for p in m.parameters()]
         self.critic_opt = make_adam(self.critic_params, cfg.lr)
         self.actor_opt = make_adam(self.actor_params, cfg.actor_lr or cfg.lr)
+        self.auto_alpha = cfg.tunes_alpha(with_prior=prior is not None)
         self.log_alpha = torch.tensor(float(np.log(max(cfg.alpha, 1e-30))), device=self.device,
-                                      requires_grad=cfg.auto_alpha)
+                                      requires_grad=self.auto_alpha)
         self._alpha_fixed = torch.tensor(float(cfg.alpha), device=self.device)
         self.alpha_opt = (torch.optim.Adam([self.log_alpha], lr=cfg.alpha_lr)
-                          if cfg.auto_alpha else None)
+                          if self.auto_alpha else None)
         self.target_entropy = (float(-self.act_dim) if cfg.target_entropy is None
                                else float(cfg.target_entropy))
         self.obs_keys = tuple(self.encoder.obs_keys)
@@ -197,10 +217,10 @@ class SACKL:
     @property
     def alpha(self) -> float:
         """Current temperature (exactly cfg.alpha when fixed)."""
-        return float(self.cfg.alpha) if not self.cfg.auto_alpha else float(self.log_alpha.detach().exp())
+        return float(self.cfg.alpha) if not self.auto_alpha else float(self.log_alpha.detach().exp())
 
     def _alpha_t(self) -> torch.Tensor:
-        if self.cfg.auto_alpha:
+        if self.auto_alpha:
             return self.log_alpha.exp().detach()
         return self._alpha_fixed
 
@@ -306,7 +326,7 @@ class SACKL:
                  penalty.detach().mean(), std.detach().mean()]
         if self.alpha_opt is not None:
             if self.prior is not None:  # raise alpha while the KL exceeds its budget
-                alpha_loss = self.log_alpha * (self.cfg.kl_target - penalty.detach().mean())
+                alpha_loss = self.log_alpha * (self.cfg.kl_budget - penalty.detach().mean())
             else:
                 alpha_loss = -self.log_alpha * (penalty.detach() + self.target_entropy).mean()
             self.alpha_opt.zero_grad(set_to_none=True)
@@ -365,7 +385,7 @@ class SACKL:
         with a prior is loaded for acting only (``act`` works, ``update`` raises)."""
         if not isinstance(sd, Mapping) or sd.get("format") != "dgmrl_sumo.sac_kl/1":
             raise UserInputError("checkpoint: not a SACKL state (format dgmrl_sumo.sac_kl/1)")
-        cfg = SACKLConfig.from_dict(sd["config"])
+        cfg = SACKLConfig.from_saved(sd["config"], with_prior=bool(sd.get("has_prior")))
         acting_only = bool(sd.get("has_prior")) and prior is None
         if acting_only:  # same (unsquashed) policy head as in training; update() is refused
             cfg = dataclasses.replace(cfg, squash=False)

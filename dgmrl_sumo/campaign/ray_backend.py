@@ -42,7 +42,7 @@ def run_ray(jobs: list[tuple[RunSpec, int]], campaign: Campaign, address: str | 
 
     Uses the Ray instance this process has already started, if any; otherwise ray.init(address)
     (None: a local cluster on this machine, shut down at the end)."""
-    import ray
+    import ray  # deferred: only this backend needs ray
 
     started = not ray.is_initialized()
     if started:

@@ -5,6 +5,8 @@ import os
 import shutil
 from pathlib import Path
 
+from dgmrl_sumo.campaign.local import run_local
+from dgmrl_sumo.campaign.ray_backend import run_ray
 from dgmrl_sumo.campaign.spec import Campaign, RunSpec, load_campaign, select_runs
 from dgmrl_sumo.campaign.status import campaign_status, totals_line, write_status
 from dgmrl_sumo.core.config import AUTO_THREADS_MAX
@@ -49,12 +51,8 @@ def run_campaign(campaign: Campaign, parallel: int = 1, backend: str = "local", 
 
     jobs = [(spec, threads) for spec in todo]
     if backend == "ray":
-        from dgmrl_sumo.campaign.ray_backend import run_ray
-
         run_ray(jobs, campaign, address, report)
     else:
-        from dgmrl_sumo.campaign.local import run_local
-
         run_local(jobs, parallel, report)
     path, _ = write_status(campaign)
     print(f"campaign {campaign.name}: {totals_line(campaign_status(campaign))} (table: {display(path)})")
@@ -68,8 +66,7 @@ def export_campaign(campaign: Campaign, to: Path) -> list[Path]:
     """Copy every done run to <to>/<scenario>/<method>/seed<k>/ in the small committed form: config,
     training log, prior, the evaluated checkpoint without replay buffer or optimiser moments, and
     its evaluation. A folder already there is replaced."""
-    from dgmrl_sumo.agents.policy import checkpoint_of_run, export_run
-    from dgmrl_sumo.evaluate import export_evaluation, run_eval_key
+    from dgmrl_sumo.evaluation.evaluate import export_evaluated_run  # deferred: torch
 
     written = []
     for status in campaign_status(campaign):
@@ -80,8 +77,7 @@ def export_campaign(campaign: Campaign, to: Path) -> list[Path]:
         target = to / spec.scenario / spec.method / spec.run_dir.name
         tmp = target.with_name(f".{target.name}.export")
         shutil.rmtree(tmp, ignore_errors=True)
-        export_run(spec.run_dir, tmp, checkpoint=checkpoint_of_run(spec.run_dir).name)
-        export_evaluation(spec.run_dir, run_eval_key(spec.run_dir)[0], tmp)
+        export_evaluated_run(spec.run_dir, tmp)
         shutil.rmtree(target, ignore_errors=True)
         tmp.rename(target)
         print(f"campaign: {spec.name}: exported to {display(target)}")

@@ -19,6 +19,7 @@ from dgmrl_sumo.core.config import available_algos, load_config, merge
 from dgmrl_sumo.core.errors import UserInputError
 from dgmrl_sumo.core.paths import EXPERIMENTS_DIR, PROJECT_ROOT, display, resolve
 from dgmrl_sumo.core.yamlfile import read_yaml
+from dgmrl_sumo.scenarios.catalogue import load_catalogue
 
 CAMPAIGNS_DIR = EXPERIMENTS_DIR / "campaigns"
 TOP_KEYS = ("description", "storage", "steps", "eval_episodes", "device", "resources", "retries", "set",
@@ -159,8 +160,6 @@ def _run_config(check: _Checker, method: str, common: dict, per_method: dict) ->
 def load_campaign(name_or_path: str | Path, storage: str | Path | None = None,
                   device: str | None = None) -> Campaign:
     """The validated campaign of a file; `storage` and `device` (command-line options) override its own."""
-    from dgmrl_sumo.scenarios.catalogue import load_catalogue
-
     path = campaign_file(name_or_path)
     check = _Checker(display(path))
     data = check.keys(read_yaml(path), TOP_KEYS, "")

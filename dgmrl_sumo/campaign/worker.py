@@ -18,6 +18,8 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
+import yaml
+
 from dgmrl_sumo.campaign.spec import RunSpec
 from dgmrl_sumo.core.files import atomic_write_text
 
@@ -91,8 +93,6 @@ def _clear_stale(run_dir: Path) -> None:
 def train(spec: RunSpec, torch_threads: int) -> dict:
     """Train the run to its steps: resume from checkpoints/last.pt when there is one (keeping the
     config the run started with, its config.yaml), else start afresh. The trainer's summary."""
-    import yaml
-
     run_dir = spec.run_dir
     resume = (run_dir / "checkpoints" / "last.pt").is_file()
     saved = run_dir / "config.yaml"
@@ -104,14 +104,14 @@ def train(spec: RunSpec, torch_threads: int) -> dict:
     # steps, threads and device belong to this invocation, not to the run's settings
     config.update(total_steps=spec.steps, device=spec.config["device"],
                   torch_threads=int(spec.config["torch_threads"]) if spec.fixed_threads else torch_threads)
-    from dgmrl_sumo.train import make_trainer
+    from dgmrl_sumo.training.launch import make_trainer  # deferred: torch (campaign status needs none)
 
     return make_trainer(config, run_dir, resume=resume, progress=False).run()
 
 
 def evaluation(run_dir: Path, episodes: int) -> list | None:
     """The run's recorded test episodes 0..episodes-1 of its current checkpoint (None if incomplete)."""
-    from dgmrl_sumo.evaluate import read_stored, run_eval_key
+    from dgmrl_sumo.evaluation.evaluate import read_stored, run_eval_key  # deferred: torch
 
     key, _, _ = run_eval_key(run_dir)
     known = read_stored(run_dir / "eval.csv", run_dir / "eval.json", key)
@@ -121,7 +121,7 @@ def evaluation(run_dir: Path, episodes: int) -> list | None:
 def evaluate(spec: RunSpec, workers: int) -> list:
     """Evaluate the run (only the episodes the evaluation store lacks) and record the episodes in
     the run folder (eval.csv, eval.json), which every node sees on shared storage."""
-    from dgmrl_sumo.evaluate import evaluate_run, export_evaluation, run_eval_key
+    from dgmrl_sumo.evaluation.evaluate import evaluate_run, export_evaluation, run_eval_key  # deferred: torch
 
     results, _ = evaluate_run(spec.run_dir, episodes=spec.eval_episodes, workers=workers, progress=False)
     export_evaluation(spec.run_dir, run_eval_key(spec.run_dir)[0], spec.run_dir)

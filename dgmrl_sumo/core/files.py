@@ -8,6 +8,9 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import IO
 
+from dgmrl_sumo.core.errors import UserInputError
+from dgmrl_sumo.core.paths import display
+
 
 @contextmanager
 def atomic_file(path: str | os.PathLike, mode: str = "wb") -> Iterator[IO]:
@@ -36,9 +39,6 @@ def check_writable(path: str | os.PathLike, option: str, folder: bool = False) -
     """`path` if a file (or with folder=True, a folder) can be written there; otherwise a
     UserInputError naming `option` and the path. Meant to run before any long work; missing
     folders on the way are left for the writer to create."""
-    from dgmrl_sumo.core.errors import UserInputError
-    from dgmrl_sumo.core.paths import display
-
     p = Path(path)
     shown = f"{option} {display(p)}"
     if p.exists() and p.is_dir() != folder:

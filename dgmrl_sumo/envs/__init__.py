@@ -3,7 +3,9 @@ from __future__ import annotations
 
 import gymnasium as gym
 
-SHIPPED_SCENARIOS = ("left_turn", "roundabout_easy", "roundabout_medium", "roundabout_hard")
+from dgmrl_sumo.core.errors import UserInputError
+from dgmrl_sumo.scenarios.catalogue import scenario_names
+
 ENTRY_POINT = "dgmrl_sumo.envs.driving_env:DrivingEnv"
 
 
@@ -12,14 +14,12 @@ def env_id(scenario: str) -> str:
 
 
 def register_envs() -> list[str]:
-    """Register one env id per catalogue scenario (the shipped four if the catalogue is unreadable)."""
-    from dgmrl_sumo.core.errors import UserInputError
-    from dgmrl_sumo.scenarios.catalogue import scenario_names
-
+    """Register one env id per catalogue scenario (none while the catalogue is unreadable: the
+    commands that read it report why)."""
     try:
         names = scenario_names()
     except UserInputError:
-        names = list(SHIPPED_SCENARIOS)
+        names = []
     ids = []
     for name in names:
         eid = env_id(name)

@@ -1,7 +1,8 @@
 """The Gymnasium driving environment: libsumo traffic, BEV frames and 7-step vehicle graphs."""
 from __future__ import annotations
 
-import math
+import os
+import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -11,16 +12,23 @@ from gymnasium import spaces
 
 from dgmrl_sumo.core.errors import UserInputError
 from dgmrl_sumo.core.paths import EGO_ROUTES, resolve
+from dgmrl_sumo.envs.spec import (
+    BEV_CHANNELS_PER_FRAME,
+    BEV_FRAMES,
+    BEV_M_PER_PX,
+    BEV_SIZE_PX,
+    GRAPH_STEPS,
+    MAX_SPEED,
+    OBS_KEYS,
+    action_to_controls,
+    check_obs_keys,
+    controls_to_action,
+    observation_space,
+)
 from dgmrl_sumo.observe import BevRenderer, GraphBuilder, RoadLayer, RollingStack, render_topdown
 from dgmrl_sumo.scenarios.catalogue import Scenario, check_scenario_files, get_scenario
 from dgmrl_sumo.sim.session import EGO_ID, STEP_LENGTH_S, SumoSession
 
-BEV_FRAMES = 3
-GRAPH_STEPS = 7
-BEV_SIZE_PX = 80
-BEV_M_PER_PX = 0.4
-MAX_SPEED = 10.0
-LANE_CHANGE_THRESHOLD = 1.0 / 3.0
 MAX_INSERTION_WAIT_STEPS = 600
 EGO_DRIVERS = ("agent", "sumo")
 
@@ -33,20 +41,6 @@ def _session() -> SumoSession:
     if _SESSION is None:
         _SESSION = SumoSession()
     return _SESSION
-
-
-def action_to_controls(action: np.ndarray) -> tuple[float, int]:
-    """Map a normalised action in [-1, 1]^2 to (target speed m/s, relative lane change).
-
-    Values outside [-1, 1] are clipped; NaN or infinite values raise ValueError.
-    """
-    a = np.asarray(action, dtype=np.float64).reshape(2)
-    a0, a1 = float(a[0]), float(a[1])
-    if not (math.isfinite(a0) and math.isfinite(a1)):
-        raise ValueError(f"action: must be finite, got {a.tolist()}")
-    speed = (min(max(a0, -1.0), 1.0) + 1.0) * 0.5 * MAX_SPEED
-    lane = 1 if a1 > LANE_CHANGE_THRESHOLD else (-1 if a1 < -LANE_CHANGE_THRESHOLD else 0)
-    return speed, lane
 
 
 def episode_traffic_seed(seed_range: tuple[int, int], split: str, seed: int | None,
@@ -72,11 +66,6 @@ def lane_change_between(before: tuple[str, int], after: tuple[str, int]) -> int:
     return int(np.sign(lane1 - lane0))
 
 
-def controls_to_action(speed: float, lane_change: int) -> np.ndarray:
-    """The normalised action that asks for `speed` and `lane_change` (inverse of action_to_controls)."""
-    return np.array([np.clip(speed / MAX_SPEED * 2.0 - 1.0, -1.0, 1.0), float(np.sign(lane_change))], dtype=np.float32)
-
-
 class DrivingEnv(gym.Env):
     """An ego vehicle crossing a junction in SUMO traffic (DGMRL paper, IV-C).
 
@@ -88,7 +77,8 @@ class DrivingEnv(gym.Env):
     Keyword arguments override the scenario: `net`, `routes` (a background .rou.xml), `density`,
     `split` ("train" or "test" traffic seeds), `n_nodes`, `radius`, `tau`, `max_steps`,
     `ego_driver` ("agent", or "sumo" for SUMO's own driver: the action is ignored and
-    info["expert_action"] says what SUMO did, in the action space).
+    info["expert_action"] says what SUMO did, in the action space), `obs_keys` (the observation
+    keys to build, default all four: a method that reads no BEV does not pay for drawing it).
 
     Step info: is_success, collision, traffic_seed; collisions [(collider, victim, type)] on a
     collision; timeout and episode_steps at the end. `states` holds the vehicles of the last
@@ -113,6 +103,7 @@ class DrivingEnv(gym.Env):
         ego_driver: str = "agent",
         render_mode: str | None = None,
         catalogue: str | None = None,
+        obs_keys: tuple[str, ...] = OBS_KEYS,
     ) -> None:
         super().__init__()
         sc = scenario if isinstance(scenario, Scenario) else get_scenario(scenario, catalogue)
@@ -145,15 +136,11 @@ class DrivingEnv(gym.Env):
         self.graph_builder = GraphBuilder(n_nodes=int(n_nodes), radius=float(radius), tau=float(tau))
         self.n_nodes = int(n_nodes)
         n_feat = self.graph_builder.n_features
-        self.observation_space = spaces.Dict({
-            "bev": spaces.Box(0, 255, (3 * BEV_FRAMES, BEV_SIZE_PX, BEV_SIZE_PX), np.uint8),
-            "node_features": spaces.Box(0.0, 1.0, (GRAPH_STEPS, self.n_nodes, n_feat), np.float32),
-            "adjacency": spaces.Box(0.0, 1.0, (GRAPH_STEPS, self.n_nodes, self.n_nodes), np.float32),
-            "node_mask": spaces.Box(0.0, 1.0, (GRAPH_STEPS, self.n_nodes), np.float32),
-        })
+        self.obs_keys = check_obs_keys(obs_keys)
+        self.observation_space = observation_space(self.n_nodes, n_feat, self.obs_keys)
         self.action_space = spaces.Box(-1.0, 1.0, (2,), np.float32)
         # observation history, oldest first; the newest frame/snapshot is drawn into it in place
-        self._bev = RollingStack(BEV_FRAMES, (3, BEV_SIZE_PX, BEV_SIZE_PX), np.uint8)
+        self._bev = RollingStack(BEV_FRAMES, (BEV_CHANNELS_PER_FRAME, BEV_SIZE_PX, BEV_SIZE_PX), np.uint8)
         self._features = RollingStack(GRAPH_STEPS, (self.n_nodes, n_feat), np.float32)
         self._adjacency = RollingStack(GRAPH_STEPS, (self.n_nodes, self.n_nodes), np.float32)
         self._mask = RollingStack(GRAPH_STEPS, (self.n_nodes,), np.float32)
@@ -298,19 +285,20 @@ class DrivingEnv(gym.Env):
         kin = self._states.kinematics()
         stacks = (self._bev, self._features, self._adjacency, self._mask)
         slots = [st.newest() if reset else st.advance() for st in stacks]
-        self.bev_renderer.frame(pose[0], pose[1:], out=slots[0])
+        if "bev" in self.obs_keys:  # the costly part: drawn only for methods that read it
+            self.bev_renderer.frame(pose[0], pose[1:], out=slots[0])
         if reset:
             self.graph_builder.reset_slots()
         self.graph_builder.snapshot(kin[0], kin[1:], out=slots[1:], ids=self._states.ids[1:])
         if reset:  # missing history: repeat the episode's first frame (nothing is carried over)
             for st in stacks:
                 st.pad_from_newest()
-        return {
-            "bev": self._bev.copy().reshape(3 * BEV_FRAMES, BEV_SIZE_PX, BEV_SIZE_PX),
-            "node_features": self._features.copy(),
-            "adjacency": self._adjacency.copy(),
-            "node_mask": self._mask.copy(),
-        }
+        history = {"bev": self._bev, "node_features": self._features, "adjacency": self._adjacency,
+                   "node_mask": self._mask}
+        obs = {k: history[k].copy() for k in self.obs_keys}
+        if "bev" in obs:  # frames x RGB -> channels
+            obs["bev"] = obs["bev"].reshape(BEV_CHANNELS_PER_FRAME * BEV_FRAMES, BEV_SIZE_PX, BEV_SIZE_PX)
+        return obs
 
     def _ego_route_shape(self):
         if self._route_shape is None:
@@ -337,8 +325,6 @@ class DrivingEnv(gym.Env):
 
 def _branch_state_file() -> str:
     """A per-process scratch file for expert_action's simulation state (in RAM where there is one)."""
-    import os
-    import tempfile
 
     folder = "/dev/shm" if os.path.isdir("/dev/shm") else tempfile.gettempdir()
     return os.path.join(folder, f"dgmrl_sumo_branch_{os.getpid()}.xml")
@@ -349,4 +335,4 @@ def make_env(scenario: str, **kwargs: Any) -> DrivingEnv:
     return DrivingEnv(scenario, **kwargs)
 
 
-__all__ = ["DrivingEnv", "make_env", "action_to_controls", "controls_to_action"]
+__all__ = ["DrivingEnv", "make_env"]

@@ -24,6 +24,8 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from dgmrl_sumo.envs.driving_env import DrivingEnv
+
 _POLL_MS = 500
 # After answering, a worker polls for the next command this long before it blocks: on this kind of
 # machine (2 vCPUs) a process that sleeps between 0.3 ms steps comes back with cold caches and runs
@@ -56,7 +58,6 @@ def _wait_for_command(poller, spin_s: float) -> None:
 def _worker(conn, env_kwargs: dict, buffers: dict, index: int, n_envs: int, spin_s: float = 0.0) -> None:
     if "torch" in sys.modules:  # only when the start method copied it in: the env itself uses numpy
         sys.modules["torch"].set_num_threads(1)
-    from dgmrl_sumo.envs.driving_env import DrivingEnv
 
     env = None
     try:
@@ -130,8 +131,6 @@ class SumoVectorEnv(gym.vector.VectorEnv):
 
     def __init__(self, env_kwargs: dict, n_envs: int, context: str = "forkserver",
                  spin_us: float | None = None) -> None:
-        from dgmrl_sumo.envs.driving_env import DrivingEnv
-
         if int(n_envs) < 1:
             raise ValueError("n_envs must be >= 1")
         probe = DrivingEnv(**env_kwargs)  # validates the files and options here, before any worker

@@ -7,6 +7,7 @@ from typing import Any
 
 from dgmrl_sumo.core.config_section import ConfigSection
 from dgmrl_sumo.core.errors import UserInputError
+from dgmrl_sumo.envs.spec import OBS_KEYS
 
 MODALITIES = ("both", "image", "graph", "kinematic")
 GRAPH_ENCODERS = ("stc_dgnn", "gcn", "gcn_gru")
@@ -70,6 +71,17 @@ class EncoderConfig(ConfigSection):
             raise UserInputError(
                 f"encoder.attention_heads: {self.attention_heads} does not divide encoder.image_dim {self.image_dim}"
             )
+
+
+    @property
+    def obs_keys(self) -> tuple[str, ...]:
+        """The observation keys an encoder of these settings reads."""
+        return MODALITY_KEYS[self.modalities]
+
+
+GRAPH_KEYS = ("node_features", "adjacency", "node_mask")
+#: the observation keys (envs.spec.OBS_KEYS) each modality reads
+MODALITY_KEYS = {"both": OBS_KEYS, "image": ("bev",), "graph": GRAPH_KEYS, "kinematic": ("node_features", "node_mask")}
 
 
 def _choice(key: str, value: Any, choices: tuple[str, ...]) -> None:

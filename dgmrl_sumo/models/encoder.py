@@ -5,12 +5,11 @@ from __future__ import annotations
 import torch
 from torch import nn
 
+from dgmrl_sumo.envs.spec import BEV_CHANNELS_PER_FRAME, BEV_FRAMES
 from dgmrl_sumo.models.cnn import BevCNN
 from dgmrl_sumo.models.config import EncoderConfig
 from dgmrl_sumo.models.fusion import ConcatFusion, CrossAttentionFusion
 from dgmrl_sumo.models.graph import graph_readout, make_graph_encoder
-
-BEV_CHANNELS = 9
 
 
 class KinematicLSTM(nn.Module):
@@ -56,7 +55,7 @@ class SceneEncoder(nn.Module):
         self.cnn = self.graph = self.fusion = self.kinematic = None
         mod = cfg.modalities
         if mod in ("both", "image"):
-            self.cnn = BevCNN(BEV_CHANNELS, cfg.cnn_channels, cfg.image_dim)
+            self.cnn = BevCNN(BEV_CHANNELS_PER_FRAME * BEV_FRAMES, cfg.cnn_channels, cfg.image_dim)
         if mod in ("both", "graph"):
             self.graph = make_graph_encoder(cfg.graph_encoder, node_feature_dim, cfg.graph_hidden, cfg.graph_layers)
         if mod == "both":
@@ -70,13 +69,7 @@ class SceneEncoder(nn.Module):
         if mod == "kinematic":
             self.kinematic = KinematicLSTM(node_feature_dim, n_nodes, cfg.lstm_hidden)
 
-        keys = {
-            "both": ("bev", "node_features", "adjacency", "node_mask"),
-            "image": ("bev",),
-            "graph": ("node_features", "adjacency", "node_mask"),
-            "kinematic": ("node_features", "node_mask"),
-        }
-        self.obs_keys: tuple[str, ...] = keys[mod]
+        self.obs_keys: tuple[str, ...] = cfg.obs_keys
         self.out_dim: int = (
             self.fusion.out_dim
             if mod == "both"

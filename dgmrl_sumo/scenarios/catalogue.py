@@ -7,8 +7,9 @@ from pathlib import Path
 from typing import Any
 
 from dgmrl_sumo.core.errors import UserInputError
-from dgmrl_sumo.core.paths import CATALOGUE_PATH, PROJECT_ROOT, display, resolve
+from dgmrl_sumo.core.paths import CATALOGUE_PATH, EGO_ROUTES, PROJECT_ROOT, display, resolve
 from dgmrl_sumo.core.yamlfile import read_yaml
+from dgmrl_sumo.scenarios import validation
 
 DENSITIES = ("low", "medium", "high")
 SPLITS = ("train", "test")
@@ -171,29 +172,25 @@ def check_scenario_files(scenario: Scenario, density: str | None = None, where: 
 
     Results are memoised per (file, size, mtime) so that env resets do not re-parse unchanged files.
     """
-    from dgmrl_sumo.scenarios import validate
-
     where = where or f"scenario {scenario.name}"
     if not scenario.net.is_file():
         raise UserInputError(f"{display(scenario.net)}: no such file ({where}.net)")
     net_key = _file_key(scenario.net)
     net_info = _CHECKED.get(net_key)
     if net_info is None:
-        net_info = validate.validate_net(scenario.net)
+        net_info = validation.validate_net(scenario.net)
         _CHECKED[net_key] = net_info
-    validate.check_route_edges(list(scenario.ego.route), net_info, f"{where}.ego.route")
+    validation.check_route_edges(list(scenario.ego.route), net_info, f"{where}.ego.route")
     goal_edge_info = net_info.edges.get(scenario.goal_edge)
     if goal_edge_info is not None and scenario.goal_pos > goal_edge_info.length:
         raise UserInputError(f"{where}.goal.pos: {scenario.goal_pos} m is beyond the end of edge {scenario.goal_edge!r}")
     densities = [density] if density else list(scenario.traffic)
-    from dgmrl_sumo.core.paths import EGO_ROUTES
-
     for route_file in [scenario.routes_for(d) for d in densities] + [EGO_ROUTES]:
         if not route_file.is_file():
             raise UserInputError(f"{display(route_file)}: no such file ({where}.traffic)")
         key = (net_key, _file_key(route_file))
         if key not in _CHECKED:
-            validate.validate_routes(route_file, net_info, scenario.net)
+            validation.validate_routes(route_file, net_info, scenario.net)
             _CHECKED[key] = True
 
 
@@ -226,3 +223,8 @@ def format_table(catalogue: dict[str, Scenario]) -> str:
     lines = ["  ".join(c.ljust(w) for c, w in zip(r, widths)).rstrip() for r in rows]
     lines.insert(1, "  ".join("-" * w for w in widths))
     return "\n".join(lines)
+
+
+def main_scenarios(args) -> int:
+    print(format_table(load_catalogue(args.catalogue, check_files=False)))
+    return 0

@@ -7,6 +7,7 @@ from pathlib import Path
 
 from dgmrl_sumo.core.errors import UserInputError
 from dgmrl_sumo.core.paths import NETWORKS_DIR, display
+from dgmrl_sumo.scenarios.validation import validate_net
 from dgmrl_sumo.sim.session import sumo_binary, sumo_env
 
 
@@ -32,8 +33,6 @@ def netconvert(config: Path, output: Path, timeout_s: float = 120.0) -> None:
 
 def build_networks(networks_dir: Path = NETWORKS_DIR, names: list[str] | None = None) -> list[Path]:
     """Build every `<name>.netccfg` of the folder into `<name>.net.xml`; returns the nets written."""
-    from dgmrl_sumo.scenarios.validate import validate_net
-
     configs = sorted(Path(networks_dir).glob("*.netccfg"))
     if names:
         known = {c.stem for c in configs}
@@ -48,3 +47,9 @@ def build_networks(networks_dir: Path = NETWORKS_DIR, names: list[str] | None = 
         validate_net(out)
         written.append(out)
     return written
+
+
+def main_nets(args) -> int:
+    for path in build_networks(names=args.names or None):
+        print(f"wrote {display(path)}")
+    return 0

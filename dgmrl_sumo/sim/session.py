@@ -7,6 +7,9 @@ from pathlib import Path
 
 import numpy as np
 
+from dgmrl_sumo.core.errors import UserInputError
+from dgmrl_sumo.core.paths import display
+
 STEP_LENGTH_S = 0.1
 EGO_ID = "ego"
 EGO_ROUTE_ID = "ego_route"
@@ -28,14 +31,14 @@ _POSE_COLS = np.array([X, Y, HEADING, LENGTH, WIDTH], dtype=np.intp)
 
 def sumo_binary(name: str = "sumo") -> str:
     """Path of a SUMO binary shipped by the eclipse-sumo pip package."""
-    import sumo
+    import sumo  # deferred: SUMO's package is only needed once a simulation starts
 
     return str(Path(sumo.SUMO_HOME) / "bin" / name)
 
 
 def sumo_env() -> dict:
     """Environment for SUMO child processes (SUMO_HOME set so they find their data files)."""
-    import sumo
+    import sumo  # deferred: SUMO's package is only needed once a simulation starts
 
     return {**os.environ, "SUMO_HOME": sumo.SUMO_HOME}
 
@@ -82,7 +85,7 @@ class SumoSession:
     """
 
     def __init__(self) -> None:
-        import libsumo
+        import libsumo  # deferred: loading libsumo takes a while and one per process
 
         self.traci = libsumo
         self.running = False
@@ -133,9 +136,6 @@ class SumoSession:
         except self.traci.TraCIException as exc:
             # libsumo only says 'Process Error' here; SUMO's own message went to stderr
             self.close()
-            from dgmrl_sumo.core.errors import UserInputError
-            from dgmrl_sumo.core.paths import display
-
             files = ", ".join(display(f) for f in [net, *route_files])
             raise UserInputError(f"{display(net)}: SUMO could not load the simulation from {files} ({exc})") from None
         self._dims.clear()

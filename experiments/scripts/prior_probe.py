@@ -20,21 +20,13 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from dgmrl_sumo.agents.policy import PriorPolicy
 from dgmrl_sumo.agents.prior import ExpertPrior, PriorConfig
-from dgmrl_sumo.expert.demos import (
-    LABELLED,
-    PolicyBehaviour,
-    concat_datasets,
-    episodes_dataset,
-    load_demos,
-    record_demos,
-    record_labelled,
-    record_pushed,
-)
+from dgmrl_sumo.buffers.demos import LABELLED, concat_datasets, episodes_dataset, load_demos
+from dgmrl_sumo.drivers.learned import PriorPolicy
 from dgmrl_sumo.models import EncoderConfig
-from dgmrl_sumo.pipeline import DAGGER_SEED_BASE, drive
-from dgmrl_sumo.rollout import iter_episodes
+from dgmrl_sumo.rollout.episodes import iter_episodes
+from dgmrl_sumo.rollout.record import PolicyBehaviour, record_demos, record_labelled, record_pushed
+from dgmrl_sumo.training.artifacts import DAGGER_SEED_BASE, drive
 
 
 def rates(results) -> tuple[float, float]:
@@ -64,7 +56,7 @@ def probe(a) -> None:
         emit(stage="pushed", success=rates(results)[0], steps=sum(len(e["actions"]) for e in episodes))
     modalities, graph_encoder = a.encoder.split(":")
     encoder = EncoderConfig(modalities=modalities, graph_encoder=graph_encoder)
-    cfg = PriorConfig(k=a.members, epochs=a.epochs, batch_size=a.batch_size, label_noise=a.label_noise,
+    cfg = PriorConfig(members=a.members, epochs=a.epochs, batch_size=a.batch_size, label_noise=a.label_noise,
                       mean_head=a.mean_head)
     for r in range(a.rounds + 1):
         data = concat_datasets(datasets)

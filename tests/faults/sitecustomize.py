@@ -10,7 +10,7 @@ if os.environ.get("DGMRL_TEST_KILL_METHOD"):
     import signal
     from pathlib import Path
 
-    from dgmrl_sumo import train
+    from dgmrl_sumo.training import base as train
 
     _original = train.BaseTrainer._maybe_checkpoint
 

@@ -1,0 +1,46 @@
+"""What a training run folder holds for its users: the checkpoint to act with, and the small
+exported form of a run (no replay buffer, no optimiser moments)."""
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+from dgmrl_sumo.agents.common import atomic_torch_save, load_checkpoint
+from dgmrl_sumo.core.errors import UserInputError
+from dgmrl_sumo.core.paths import display
+
+
+def checkpoint_of_run(run: str | Path) -> Path:
+    """A run folder's best.pt (last.pt if no best yet)."""
+    run = Path(run)
+    for name in ("best.pt", "last.pt"):
+        path = run / "checkpoints" / name
+        if path.is_file():
+            return path
+    raise UserInputError(f"{display(run)}: no checkpoints/best.pt or last.pt (is it a training run folder?)")
+
+
+def export_run(run: str | Path, out: str | Path, checkpoint: str = "best.pt") -> Path:
+    """Copy a run's config, log, prior and a checkpoint to `out`, without optimiser moments.
+
+    The result is a small run folder that `evaluate`, `bench` and `render --run` accept (it cannot be
+    resumed: the replay buffer and Adam moments are left out).
+    """
+    run, out = Path(run), Path(out)
+    source = run / "checkpoints" / checkpoint
+    if not source.is_file():
+        raise UserInputError(f"{display(source)}: no such checkpoint")
+    ck = load_checkpoint(source)
+    agent_sd = dict(ck["agent"])
+    for key in ("critic_opt", "actor_opt", "alpha_opt"):
+        if isinstance(agent_sd.get(key), dict):
+            agent_sd[key] = {**agent_sd[key], "state": {}}
+    slim = {k: v for k, v in ck.items() if k in ("format", "config", "step", "episodes", "best_score")}
+    slim["agent"] = agent_sd
+    (out / "checkpoints").mkdir(parents=True, exist_ok=True)
+    for name in ("config.yaml", "training_log.csv", "prior.pt"):
+        src, dst = run / name, out / name
+        if src.is_file() and not (dst.exists() and dst.samefile(src)):  # out may be run itself
+            shutil.copyfile(src, dst)
+    atomic_torch_save(slim, out / "checkpoints" / checkpoint)
+    return out

@@ -1,0 +1,1 @@
+"""Storage of experience: the replay buffer (off-policy), the rollout with GAE (on-policy), demonstration files."""

@@ -1,0 +1,202 @@
+"""Evaluating checkpoints on held-out test traffic; `evaluate --run DIR`."""
+from __future__ import annotations
+
+import csv
+import dataclasses
+import hashlib
+import io
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+from tqdm import tqdm
+
+from dgmrl_sumo.agents.run_files import checkpoint_of_run, export_run
+from dgmrl_sumo.core.errors import UserInputError
+from dgmrl_sumo.core.files import atomic_write_text, check_writable
+from dgmrl_sumo.core.paths import EGO_ROUTES, display
+from dgmrl_sumo.core.yamlfile import read_yaml
+from dgmrl_sumo.evaluation.stats import summarise, wilson_interval
+from dgmrl_sumo.observe.road import cache_dir
+from dgmrl_sumo.rollout.episodes import EpisodeResult, iter_episodes
+from dgmrl_sumo.scenarios.catalogue import get_scenario
+
+EVAL_FORMAT = 2  # eval.json: {"format", checkpoint_sha, scenario, scenario_sha, split}
+EVAL_COLUMNS = ["seed", "traffic_seed", "success", "collision", "timeout", "return", "length", "time_to_goal_s"]
+
+
+def write_eval_csv(path: Path, results: list[EpisodeResult]) -> None:
+    buf = io.StringIO()
+    writer = csv.DictWriter(buf, fieldnames=EVAL_COLUMNS)
+    writer.writeheader()
+    for r in results:
+        row = r.row()
+        row = {k: (int(v) if isinstance(v, bool) else v) for k, v in row.items()}
+        row["time_to_goal_s"] = "" if math.isnan(row["time_to_goal_s"]) else round(row["time_to_goal_s"], 2)
+        row["return"] = round(row["return"], 4)
+        writer.writerow({k: row[k] for k in EVAL_COLUMNS})
+    atomic_write_text(path, buf.getvalue())
+
+
+def read_eval_csv(path: Path) -> list[EpisodeResult]:
+    out = []
+    with open(path, newline="") as fh:
+        for row in csv.DictReader(fh):
+            out.append(EpisodeResult(
+                seed=int(row["seed"]), traffic_seed=int(row["traffic_seed"]), success=row["success"] == "1",
+                collision=row["collision"] == "1", timeout=row["timeout"] == "1", ret=float(row["return"]),
+                length=int(row["length"]),
+                time_to_goal_s=float(row["time_to_goal_s"]) if row["time_to_goal_s"] else float("nan"),
+            ))
+    return out
+
+
+def _file_digest(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()[:16]
+
+
+def scenario_digest(scenario: str) -> str:
+    """A digest of what an episode's outcome depends on besides policy and seed: the catalogue
+    entry (step cap, seed ranges, ego, goal) and the contents of its net and route files."""
+
+    def plain(value):
+        if isinstance(value, Path):
+            return _file_digest(value) if value.is_file() else "missing"
+        if isinstance(value, dict):
+            return {k: plain(v) for k, v in value.items()}
+        if isinstance(value, (list, tuple)):
+            return [plain(v) for v in value]
+        return value
+
+    entry = dataclasses.asdict(get_scenario(scenario))
+    entry.pop("description")
+    entry["ego_routes"] = EGO_ROUTES
+    return hashlib.sha256(json.dumps(plain(entry), sort_keys=True).encode()).hexdigest()[:16]
+
+
+def eval_store_dir() -> Path:
+    """Where evaluations are kept: $DGMRL_CACHE/evals (default ~/.cache/dgmrl_sumo/evals)."""
+
+    return cache_dir() / "evals"
+
+
+@dataclass(frozen=True)
+class EvalKey:
+    """What a stored evaluation is of: a checkpoint's contents on a scenario's split."""
+
+    checkpoint_sha: str
+    scenario: str
+    scenario_sha: str
+    split: str = "test"
+
+    def meta(self) -> dict:
+        return {"format": EVAL_FORMAT, **dataclasses.asdict(self)}
+
+    def store_files(self, store_dir: Path | None = None) -> tuple[Path, Path]:
+        """(csv, json) of this evaluation in the store."""
+        stem = (store_dir or eval_store_dir()) / f"{self.checkpoint_sha}_{self.scenario}_{self.scenario_sha}_{self.split}"
+        return stem.with_suffix(".csv"), stem.with_suffix(".json")
+
+
+def read_stored(csv_path: Path, meta_path: Path, key: EvalKey) -> dict[int, EpisodeResult]:
+    """{episode seed: result} of a stored evaluation of `key` ({} when absent, stale or unreadable)."""
+    try:
+        if json.loads(meta_path.read_text()) != key.meta():
+            return {}
+        return {r.seed: r for r in read_eval_csv(csv_path)}
+    except (OSError, ValueError, KeyError, TypeError):
+        return {}
+
+
+def write_stored(csv_path: Path, meta_path: Path, key: EvalKey, results: dict[int, EpisodeResult]) -> None:
+    write_eval_csv(csv_path, [results[s] for s in sorted(results)])
+    atomic_write_text(meta_path, json.dumps(key.meta()))
+
+
+def run_eval_key(run: Path, scenario: str | None = None) -> tuple[EvalKey, Path, dict]:
+    """(key, checkpoint file, config) of a run's best checkpoint on test traffic."""
+
+    checkpoint = checkpoint_of_run(run)
+    config_file = run / "config.yaml"
+    if not config_file.is_file():
+        raise UserInputError(f"{display(config_file)}: missing (is {display(run)} a training run?)")
+    config = read_yaml(config_file)
+    if not isinstance(config, dict) or not isinstance(config.get("scenario"), str):
+        raise UserInputError(f"{display(config_file)}: not a run's config (no scenario)")
+    scenario = scenario or config["scenario"]
+    return EvalKey(_file_digest(checkpoint), scenario, scenario_digest(scenario)), checkpoint, config
+
+
+def evaluate_run(run: Path, episodes: int = 200, workers: int = 2, seed: int = 0, scenario: str | None = None,
+                 progress: bool = True, reuse: bool = True, store_dir: Path | None = None
+                 ) -> tuple[list[EpisodeResult], dict]:
+    """Evaluate a run's best checkpoint (deterministic actions) on test traffic.
+
+    Episode i uses reset seed `seed + i` on the test split, so results depend only on the checkpoint,
+    the scenario and the seeds, never on the number of workers. Episodes are kept per checkpoint
+    contents and scenario in the evaluation store (see eval_store_dir) and in the run's own eval.csv
+    if an export put one there; only seeds neither holds are run (all of them with reuse=False), and
+    new episodes are added to the store, never replacing more of them by fewer. Nothing in the run
+    folder is written.
+    """
+
+    run = Path(run)
+    if episodes < 1:
+        raise UserInputError(f"--episodes: must be >= 1, got {episodes}")
+    key, checkpoint, config = run_eval_key(run, scenario)
+    store = key.store_files(store_dir)
+    stored = read_stored(*store, key)
+    known = {**read_stored(run / "eval.csv", run / "eval.json", key), **stored} if reuse else {}
+    seeds = list(range(seed, seed + episodes))
+    missing = [s for s in seeds if s not in known]
+    if missing:
+        check_writable(store[0], "evaluation store ($DGMRL_CACHE)")
+        new = tqdm(iter_episodes(key.scenario, {"checkpoint": str(checkpoint)}, missing, workers=workers,
+                                 env_kwargs={"split": key.split}),
+                   total=len(missing), desc=f"evaluate {display(run)}", disable=not progress, unit="ep")
+        fresh = {r.seed: r for r in new}
+        known.update(fresh)
+        write_stored(*store, key, {**stored, **fresh})
+    return [known[s] for s in seeds], config
+
+
+def export_evaluation(run: Path, key: EvalKey, out: Path, store_dir: Path | None = None) -> int:
+    """Copy the stored episodes of `key` (run_eval_key of `run`, taken before the export) to
+    out/eval.{csv,json}, keyed by the checkpoint now in `out` (an exported copy acts as the
+    original); returns the number of episodes."""
+    episodes = {**read_stored(run / "eval.csv", run / "eval.json", key), **read_stored(*key.store_files(store_dir), key)}
+    if not episodes:
+        return 0
+    out_key, _, _ = run_eval_key(out, key.scenario)
+    write_stored(out / "eval.csv", out / "eval.json", out_key, episodes)
+    return len(episodes)
+
+
+def export_evaluated_run(run: Path, out: Path) -> int:
+    """The run in its small committed form (agents.run_files.export_run) with its stored evaluation;
+    the number of test episodes copied."""
+    key = run_eval_key(run)[0]  # before the export: exporting in place rewrites the checkpoint
+    export_run(run, out, checkpoint_of_run(run).name)
+    return export_evaluation(run, key, out)
+
+
+def main_export(args) -> int:
+    run, out = Path(args.run), check_writable(args.out, "--out", folder=True)
+    episodes = export_evaluated_run(run, out)
+    print(f"wrote {display(out)}: {checkpoint_of_run(out).name}"
+          + (f" and eval.csv ({episodes} test episodes)" if episodes else " (no stored evaluation to copy)"))
+    return 0
+
+
+def main_evaluate(args) -> int:
+    run = Path(args.run)
+    results, config = evaluate_run(run, episodes=args.episodes, workers=args.workers, seed=args.seed,
+                                   scenario=args.scenario, progress=not args.quiet, reuse=not args.fresh)
+    summary = summarise(results)
+    lo, hi = wilson_interval(sum(r.success for r in results), len(results))
+    key = run_eval_key(run, args.scenario)[0]
+    summary.update({"ci_low": lo, "ci_high": hi, "method": config.get("method"), "scenario": key.scenario,
+                    "eval_csv": display(key.store_files()[0])})
+    print(json.dumps({k: (round(v, 4) if isinstance(v, float) else v) for k, v in summary.items()}))
+    return 0

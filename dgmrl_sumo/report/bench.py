@@ -1,0 +1,235 @@
+"""`make bench`: the success table (paper Tables I-III) from every trained run plus reference drivers.
+
+Runs are found under runs/ and checkpoints/ as <root>/<scenario>/<method>/<seed folder>/ with a
+config.yaml and checkpoints/best.pt (or last.pt). Per (method, scenario): success rate = mean over
+seeds of each seed's success rate; the 95% Wilson interval is over all pooled test episodes.
+Every method is also compared with constant_speed on the very same test episodes (same seeds, so
+the same traffic): wins, losses and the exact two-sided McNemar p-value, a sharper test of "better
+than constant_speed" than comparing two intervals.
+Where a method has 3 or more seeds, the interquartile mean of the seeds' success rates and its
+stratified-bootstrap interval (dgmrl_sumo.evaluation.stats) are given too, per scenario and over scenarios.
+A run that cannot be evaluated (a broken checkpoint) is reported on one line and left out.
+Where a method has several seeds, its cell also gives the standard deviation of the seeds' success
+rates (population std, as the bands of `make plot`). `--campaign FILE` adds a campaign's run
+folders; a <scenario>/<method>/<seed> found in several roots counts once, from the first root.
+"""
+from __future__ import annotations
+
+import csv
+import io
+import math
+import sys
+from pathlib import Path
+
+from tqdm import tqdm
+
+from dgmrl_sumo.campaign.spec import campaign_roots
+from dgmrl_sumo.core.errors import UserInputError, WorkerFailed
+from dgmrl_sumo.core.files import atomic_write_text, check_writable
+from dgmrl_sumo.core.paths import EXPERIMENTS_DIR, PROJECT_ROOT, display
+from dgmrl_sumo.drivers.reference import BENCHMARK_DRIVERS
+from dgmrl_sumo.evaluation.evaluate import evaluate_run
+from dgmrl_sumo.evaluation.runs import default_roots, find_runs
+from dgmrl_sumo.evaluation.stats import (
+    MIN_SEEDS_FOR_IQM,
+    PairedComparison,
+    aggregate,
+    iqm_of_seeds,
+    paired_with_baseline,
+)
+from dgmrl_sumo.rollout.episodes import EpisodeResult, iter_episodes
+from dgmrl_sumo.scenarios.catalogue import scenario_names
+
+BENCH_COLUMNS = ["method", "scenario", "episodes", "success_rate", "success_std", "ci_low", "ci_high",
+                 "collision_rate", "timeout_rate", "mean_time_to_goal_s", "seeds", "iqm", "iqm_ci_low", "iqm_ci_high"]
+TABLE1_METHODS = {"gail": "GAIL", "ppo": "PPO", "sac_lstm": "SAC", "eprl": "EPRL", "dgmrl": "DGMRL"}
+TABLE2_METHODS = {"dgmrl_gcn": "GCN", "dgmrl_gcn_gru": "GCN+GRU", "dgmrl": "STC-DGNN"}
+TABLE3_METHODS = {"dgmrl_concat": "Concat", "dgmrl": "Attention"}
+ABLATION_SCENARIOS = ("left_turn", "roundabout_hard")  # the paper's Tables II and III
+PAPER_DIR = EXPERIMENTS_DIR / "paper_reference"
+
+
+def reference_episodes(episodes: int, workers: int, progress: bool,
+                       scenarios: list[str] | None = None) -> dict[tuple[str, str], list[EpisodeResult]]:
+    """{(driver, scenario): test episodes 0..episodes-1} of each benchmark driver on each scenario
+    (default: every scenario of the catalogue)."""
+    out = {}
+    seeds = list(range(episodes))
+    for scenario in scenarios or scenario_names():
+        for driver in BENCHMARK_DRIVERS:
+            out[(driver, scenario)] = list(tqdm(
+                iter_episodes(scenario, driver, seeds, workers=workers, env_kwargs={"split": "test"}),
+                total=episodes, desc=f"{driver} {scenario}", disable=not progress, unit="ep", leave=False))
+    return out
+
+
+def _fmt_rate(row: dict | None) -> str:
+    if row is None:
+        return "not trained"
+    spread = row.get("success_std", math.nan)
+    std = "" if math.isnan(spread) else f" ± {spread:.3f}"
+    return f"{row['success_rate']:.3f}{std} [{row['ci_low']:.2f}, {row['ci_high']:.2f}]"
+
+
+def _read_paper_table(name: str) -> list[dict]:
+    path = PAPER_DIR / name
+    if not path.is_file():
+        return []
+    with open(path, newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+def _iqm_section(rows: list[dict], overall: dict[str, dict]) -> list[str]:
+    """bench.md lines: the IQM of every row with enough seeds and of each method over scenarios."""
+    lines = [f"## Interquartile mean over seeds (methods with {MIN_SEEDS_FOR_IQM} or more seeds)", ""]
+    cells = [(r["method"], r["scenario"], r["seeds"], r) for r in rows if not math.isnan(r.get("iqm", math.nan))]
+    cells += [(m, f"all ({o['scenarios']} scenarios)", o["seeds"], o) for m, o in sorted(overall.items())]
+    if not cells:
+        return lines + [f"No method has {MIN_SEEDS_FOR_IQM} seeds yet (`make train SEED=k` for more).", ""]
+    lines += ["IQM: mean of the middle 50% of the seeds' success rates; [95% stratified-bootstrap interval, "
+              "resampling seeds within each scenario], as the `rliable` library computes them.", "",
+              "| method | scenario | seeds | IQM |", "|---|---|---|---|"]
+    for method, scenario, seeds, r in cells:
+        lines.append(f"| {TABLE1_METHODS.get(method, method)} | {scenario} | {seeds} | "
+                     f"{r['iqm']:.3f} [{r['iqm_ci_low']:.2f}, {r['iqm_ci_high']:.2f}] |")
+    return lines + [""]
+
+
+def format_markdown(rows: list[dict], episodes: int, paired: list[PairedComparison] | None = None, *,
+                    overall: dict[str, dict] | None = None, skipped: list[str] | None = None) -> str:
+    """bench.md: our tables (with reference drivers and not-trained rows), the paired comparison
+    with constant_speed, IQMs (`overall`: per method over scenarios), the paper's figures and the
+    runs that could not be evaluated (`skipped`, one line each)."""
+    by_key = {(r["method"], r["scenario"]): r for r in rows}
+    scenarios = scenario_names()
+    lines = [
+        "# Benchmark: success rate on held-out test traffic",
+        "",
+        f"Each cell: success rate (mean over seeds, ± their standard deviation where there are several) "
+        f"[95% Wilson interval over the pooled episodes]; "
+        f"{episodes} test episodes per seed. Produced by `make bench EPISODES={episodes}`.",
+        "",
+        "## Table I (ours, SUMO)",
+        "",
+        "| method | " + " | ".join(scenarios) + " | seeds |",
+        "|---|" + "---|" * (len(scenarios) + 1),
+    ]
+    methods = list(BENCHMARK_DRIVERS) + list(TABLE1_METHODS)
+    not_trained = []
+    for m in methods:
+        cells = [_fmt_rate(by_key.get((m, s))) for s in scenarios]
+        seeds = sorted({str(by_key[(m, s)]["seeds"]) for s in scenarios if (m, s) in by_key}) or ["0"]
+        label = TABLE1_METHODS.get(m, m)
+        lines.append(f"| {label} | " + " | ".join(cells) + f" | {'/'.join(seeds)} |")
+        for s in scenarios:
+            if (m, s) not in by_key and m not in BENCHMARK_DRIVERS:
+                not_trained.append(f"make train SCEN={s} ALGO={m}")
+    lines += ["", "Collision / timeout rates and mean time to goal are in `results/bench.csv`.", ""]
+    if paired:
+        lines += ["## Paired with constant_speed (same test episodes)", "",
+                  "wins: episodes the method succeeds in and constant_speed fails; losses: the reverse; "
+                  "p: exact two-sided McNemar test on those discordant episodes.", "",
+                  "| method | scenario | episodes | wins | losses | p |", "|---|---|---|---|---|---|"]
+        for c in paired:
+            lines.append(f"| {TABLE1_METHODS.get(c.method, c.method)} | {c.scenario} | {c.episodes} | "
+                         f"{c.wins} | {c.losses} | {c.p_value:.2g} |")
+        lines.append("")
+    lines += _iqm_section(rows, overall or {})
+    for title, table in (("Table II: graph encoder (ours)", TABLE2_METHODS), ("Table III: fusion (ours)", TABLE3_METHODS)):
+        scen = [s for s in ABLATION_SCENARIOS if s in scenarios]
+        if not any((m, s) in by_key for m in table for s in scen if m != "dgmrl"):
+            lines += [f"## {title}", "", "No ablation runs yet: " + ", ".join(
+                f"`make train SCEN={s} ALGO={m}`" for m in table if m != "dgmrl" for s in scen) + ".", ""]
+            continue
+        lines += [f"## {title}", "", "| variant | " + " | ".join(scen) + " |", "|---|" + "---|" * len(scen)]
+        for m, label in table.items():
+            lines.append(f"| {label} | " + " | ".join(_fmt_rate(by_key.get((m, s))) for s in scen) + " |")
+        lines.append("")
+    lines += ["## The paper's figures (SMARTS simulator, not ours)", "",
+              "Printed in the DGMRL paper, Tables I-III, over 200 test episodes on SMARTS scenarios. "
+              "For comparison only.", ""]
+    for name in ("paper_table1.csv", "paper_table2_graph_encoder.csv", "paper_table3_fusion.csv"):
+        table = _read_paper_table(name)
+        if not table:
+            continue
+        cols = list(table[0])
+        lines += ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
+        for row in table:
+            lines.append("| " + " | ".join(row[c] for c in cols) + " |")
+        lines.append("")
+    if not_trained:
+        lines += ["## Not trained yet", "", "Train them with:", ""] + [f"    {c}" for c in not_trained] + [""]
+    if skipped:
+        lines += ["## Runs not evaluated", ""] + [f"- {line}" for line in skipped] + [""]
+    return "\n".join(lines)
+
+
+def write_results(rows: list[dict], out_dir: Path, episodes: int,
+                  paired: list[PairedComparison] | None = None, **sections) -> tuple[Path, Path]:
+    """results/bench.{csv,md}; `sections` go to format_markdown (overall, skipped)."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    buf = io.StringIO()
+    writer = csv.DictWriter(buf, fieldnames=BENCH_COLUMNS)
+    writer.writeheader()
+    for r in rows:
+        writer.writerow({k: (round(v, 4) if isinstance(v, float) and not math.isnan(v) else
+                             ("" if isinstance(v, float) else v)) for k, v in r.items()})
+    csv_path, md_path = out_dir / "bench.csv", out_dir / "bench.md"
+    atomic_write_text(csv_path, buf.getvalue())
+    atomic_write_text(md_path, format_markdown(rows, episodes, paired, **sections))
+    return csv_path, md_path
+
+
+def run_bench(episodes: int = 200, workers: int = 2, roots: list[Path] | None = None,
+              out_dir: Path | None = None, progress: bool = True, with_reference: bool = True) -> list[dict]:
+    """Evaluate every run found plus the reference drivers; write results/bench.{csv,md}."""
+    if episodes < 1:
+        raise UserInputError(f"--episodes: must be >= 1, got {episodes}")
+    roots = roots or default_roots()
+    out_dir = check_writable(out_dir or PROJECT_ROOT / "results", "--out", folder=True)
+    reference = reference_episodes(episodes, workers, progress) if with_reference else {}
+    rows = [aggregate(driver, scenario, [results]) for (driver, scenario), results in reference.items()]
+    groups: dict[tuple[str, str], list[list[EpisodeResult]]] = {}
+    skipped = []
+    for ref in find_runs(roots):
+        try:
+            results, _ = evaluate_run(ref.path, episodes=episodes, workers=workers, progress=progress)
+        except (UserInputError, WorkerFailed) as exc:  # one broken run must not hide the others
+            skipped.append(f"{display(ref.path)}: {exc}")
+            print(f"bench: skipped {skipped[-1]}", file=sys.stderr)
+            continue
+        groups.setdefault((ref.method, ref.scenario), []).append(results)
+    rows += [aggregate(m, s, per_seed) for (m, s), per_seed in sorted(groups.items())]
+    overall = {}
+    for method in sorted({m for m, _ in groups}):
+        tasks = [per_seed for (m, _), per_seed in sorted(groups.items()) if m == method]
+        if len(tasks) > 1 and not math.isnan(iqm_of_seeds(tasks)["iqm"]):
+            overall[method] = {**iqm_of_seeds(tasks), "scenarios": len(tasks), "seeds": sum(map(len, tasks))}
+    paired = [paired_with_baseline(m, s, per_seed, reference[("constant_speed", s)])
+              for (m, s), per_seed in sorted(groups.items()) if ("constant_speed", s) in reference]
+    csv_path, md_path = write_results(rows, out_dir, episodes, paired, overall=overall, skipped=skipped)
+    if progress:
+        print(f"wrote {display(csv_path)} and {display(md_path)}")
+    return rows
+
+
+def given_roots(runs: list[str] | None, campaigns: list[str] | None = None) -> list[Path] | None:
+    """The folders of --runs (None: the defaults), each of which must exist; the run folders of
+    --campaign files come first, before --runs or the defaults."""
+    for r in runs or []:
+        if not Path(r).is_dir():
+            raise UserInputError(f"--runs {r}: no such folder")
+    roots = [Path(r) for r in runs] if runs else None
+    if campaigns:
+        roots = campaign_roots(campaigns) + (roots or default_roots())
+    return roots
+
+
+def main_bench(args) -> int:
+    roots = given_roots(args.runs, args.campaign)
+    run_bench(episodes=args.episodes, workers=args.workers, roots=roots,
+              out_dir=Path(args.out) if args.out else None, progress=not args.quiet,
+              with_reference=not args.no_reference)
+    md = (Path(args.out) if args.out else PROJECT_ROOT / "results") / "bench.md"
+    print(md.read_text())
+    return 0

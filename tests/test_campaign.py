@@ -17,11 +17,12 @@ from test_train_resume import TINY, assert_same_tensors, log_without_wall_time
 
 from dgmrl_sumo.agents.common import load_checkpoint
 from dgmrl_sumo.campaign.runner import export_campaign, run_campaign
-from dgmrl_sumo.campaign.spec import load_campaign
+from dgmrl_sumo.campaign.spec import load_campaign, select_runs
 from dgmrl_sumo.campaign.status import campaign_status
 from dgmrl_sumo.campaign.worker import read_state
 from dgmrl_sumo.cli import main
 from dgmrl_sumo.core.config import parse_set
+from dgmrl_sumo.core.errors import UserInputError
 from dgmrl_sumo.training import artifacts as pipeline
 
 FAULTS = Path(__file__).parent / "faults"
@@ -228,6 +229,19 @@ def test_campaign_file_by_name_and_storage_option(tmp_path):
     assert {r.steps for r in campaign.runs} == {50000}
     paper = load_campaign("paper")
     assert len(paper.runs) == 130 and {r.steps for r in paper.runs} == {200000}
+
+
+def test_only_selects_runs_by_name_pattern(tmp_path, capsys):
+    cpu = load_campaign("cpu", storage=tmp_path)
+    chosen = select_runs(cpu, ["roundabout_hard/eprl/*", "left_turn/dgmrl/seed0"])
+    assert sorted(r.name for r in chosen.runs) == ["left_turn/dgmrl/seed0", "roundabout_hard/eprl/seed0",
+                                                    "roundabout_hard/eprl/seed1", "roundabout_hard/eprl/seed2"]
+    assert select_runs(cpu, None).runs == cpu.runs and len(cpu.runs) == 30
+    with pytest.raises(UserInputError, match="--only: 'left_turn/nope/\\*' matches no run"):
+        select_runs(cpu, ["left_turn/*/*", "left_turn/nope/*"])
+    assert main(["campaign", "status", "cpu", "--storage", str(tmp_path), "--only", "*/gail/*"]) == 0
+    table = capsys.readouterr().out
+    assert table.count("/gail/seed0 | pending") == 4 and "dgmrl" not in table
 
 
 def test_bench_gives_mean_and_std_over_seeds_and_counts_a_run_once(tmp_path):

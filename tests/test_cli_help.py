@@ -3,6 +3,7 @@ choices in the help, and --version (issue 14, item 6)."""
 import argparse
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -70,3 +71,12 @@ def test_version_names_package_torch_and_sumo():
 
     assert proc.stdout.startswith(f"dgmrl-sumo {__version__}, torch {torch.__version__}, SUMO 1.")
 
+
+
+@pytest.mark.parametrize("script", sorted((Path(__file__).resolve().parents[1] / "experiments" / "scripts").glob("*.py")),
+                         ids=lambda p: p.name)
+def test_experiment_scripts_start(script):
+    """The scripts behind BENCHMARKS' figures still import what they use and show their help."""
+    done = subprocess.run([sys.executable, str(script), "--help"], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr[-800:]
+    assert "usage" in done.stdout.lower()

@@ -24,9 +24,9 @@ from dgmrl_sumo.agents.prior import ExpertPrior, PriorConfig
 from dgmrl_sumo.buffers.demos import LABELLED, concat_datasets, episodes_dataset, load_demos
 from dgmrl_sumo.drivers.learned import PriorPolicy
 from dgmrl_sumo.models import EncoderConfig
-from dgmrl_sumo.rollout.episodes import iter_episodes
+from dgmrl_sumo.rollout.episodes import drive_episodes, iter_episodes
 from dgmrl_sumo.rollout.record import PolicyBehaviour, record_demos, record_labelled, record_pushed
-from dgmrl_sumo.training.artifacts import DAGGER_SEED_BASE, drive
+from dgmrl_sumo.training.artifacts import DAGGER_SEED_BASE
 
 
 def rates(results) -> tuple[float, float]:
@@ -88,7 +88,7 @@ def measure(a) -> None:
     prior = ExpertPrior.load(a.prior)
     scenario = a.scenario or Path(a.prior).parent.name
     seeds = list(range(DAGGER_SEED_BASE, DAGGER_SEED_BASE + a.episodes))
-    success, collision = rates(drive(scenario, PriorPolicy(prior), seeds, {}, True, f"prior {scenario}"))
+    success, collision = rates(drive_episodes(scenario, PriorPolicy(prior), seeds, {}, True, f"prior {scenario}"))
     print(json.dumps({"prior": a.prior, "scenario": scenario, "episodes": a.episodes,
                       "train_traffic_success": success, "train_traffic_collision": collision}))
 

@@ -104,6 +104,17 @@ def paired_with_baseline(method: str, scenario: str, per_seed: list[list[Episode
     return PairedComparison(method, scenario, len(pairs), wins, losses, mcnemar_exact_p(wins, losses))
 
 
+def paired_runs(method: str, scenario: str, runs: dict[str, list[EpisodeResult]],
+                baseline_runs: dict[str, list[EpisodeResult]]) -> PairedComparison:
+    """Two trained methods on the same episodes: each seed folder of `runs` paired with the
+    baseline's folder of the same name (seed k with seed k), episode by episode seed, counts summed."""
+    common = sorted(set(runs) & set(baseline_runs))
+    parts = [paired_with_baseline(method, scenario, [runs[s]], baseline_runs[s]) for s in common]
+    wins, losses = sum(c.wins for c in parts), sum(c.losses for c in parts)
+    return PairedComparison(method, scenario, sum(c.episodes for c in parts), wins, losses,
+                            mcnemar_exact_p(wins, losses))
+
+
 def iqm(scores: np.ndarray, axis: int = -1) -> np.ndarray | float:
     """Interquartile mean along `axis`: the mean after cutting int(n / 4) scores from each end."""
     x = np.sort(np.asarray(scores, dtype=float), axis=axis)

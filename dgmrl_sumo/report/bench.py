@@ -5,7 +5,8 @@ config.yaml and checkpoints/best.pt (or last.pt). Per (method, scenario): succes
 seeds of each seed's success rate; the 95% Wilson interval is over all pooled test episodes.
 Every method is also compared with constant_speed on the very same test episodes (same seeds, so
 the same traffic): wins, losses and the exact two-sided McNemar p-value, a sharper test of "better
-than constant_speed" than comparing two intervals.
+than constant_speed" than comparing two intervals. DGMRL and EPRL are compared the same way with
+each other, seed k against seed k.
 Where a method has 3 or more seeds, the interquartile mean of the seeds' success rates and its
 stratified-bootstrap interval (dgmrl_sumo.evaluation.stats) are given too, per scenario and over scenarios.
 A run that cannot be evaluated (a broken checkpoint) is reported on one line and left out.
@@ -35,6 +36,7 @@ from dgmrl_sumo.evaluation.stats import (
     PairedComparison,
     aggregate,
     iqm_of_seeds,
+    paired_runs,
     paired_with_baseline,
 )
 from dgmrl_sumo.rollout.episodes import EpisodeResult, iter_episodes
@@ -46,6 +48,7 @@ TABLE1_METHODS = {"gail": "GAIL", "ppo": "PPO", "sac_lstm": "SAC", "eprl": "EPRL
 TABLE2_METHODS = {"dgmrl_gcn": "GCN", "dgmrl_gcn_gru": "GCN+GRU", "dgmrl": "STC-DGNN"}
 TABLE3_METHODS = {"dgmrl_concat": "Concat", "dgmrl": "Attention"}
 ABLATION_SCENARIOS = ("left_turn", "roundabout_hard")  # the paper's Tables II and III
+HEAD_TO_HEAD = (("dgmrl", "eprl"),)  # the paper's key claim, compared on the same seeds and episodes
 PAPER_DIR = EXPERIMENTS_DIR / "paper_reference"
 
 
@@ -96,9 +99,10 @@ def _iqm_section(rows: list[dict], overall: dict[str, dict]) -> list[str]:
 
 
 def format_markdown(rows: list[dict], episodes: int, paired: list[PairedComparison] | None = None, *,
-                    overall: dict[str, dict] | None = None, skipped: list[str] | None = None) -> str:
-    """bench.md: our tables (with reference drivers and not-trained rows), the paired comparison
-    with constant_speed, IQMs (`overall`: per method over scenarios), the paper's figures and the
+                    overall: dict[str, dict] | None = None, skipped: list[str] | None = None,
+                    versus: list[PairedComparison] | None = None) -> str:
+    """bench.md: our tables (with reference drivers and not-trained rows), the paired comparisons
+    with constant_speed and of DGMRL with EPRL (`versus`), IQMs (`overall`: per method over scenarios), the paper's figures and the
     runs that could not be evaluated (`skipped`, one line each)."""
     by_key = {(r["method"], r["scenario"]): r for r in rows}
     scenarios = scenario_names()
@@ -133,6 +137,13 @@ def format_markdown(rows: list[dict], episodes: int, paired: list[PairedComparis
         for c in paired:
             lines.append(f"| {TABLE1_METHODS.get(c.method, c.method)} | {c.scenario} | {c.episodes} | "
                          f"{c.wins} | {c.losses} | {c.p_value:.2g} |")
+        lines.append("")
+    if versus:
+        lines += ["## DGMRL against EPRL (same seeds, same test episodes)", "",
+                  "Seed k of DGMRL paired with seed k of EPRL, episode by episode. wins: episodes DGMRL succeeds "
+                  "in and EPRL fails; losses: the reverse; p: exact two-sided McNemar test.", "",
+                  "| scenario | episodes | wins | losses | p |", "|---|---|---|---|---|"]
+        lines += [f"| {c.scenario} | {c.episodes} | {c.wins} | {c.losses} | {c.p_value:.2g} |" for c in versus]
         lines.append("")
     lines += _iqm_section(rows, overall or {})
     for title, table in (("Table II: graph encoder (ours)", TABLE2_METHODS), ("Table III: fusion (ours)", TABLE3_METHODS)):
@@ -189,7 +200,7 @@ def run_bench(episodes: int = 200, workers: int = 2, roots: list[Path] | None = 
     out_dir = check_writable(out_dir or PROJECT_ROOT / "results", "--out", folder=True)
     reference = reference_episodes(episodes, workers, progress) if with_reference else {}
     rows = [aggregate(driver, scenario, [results]) for (driver, scenario), results in reference.items()]
-    groups: dict[tuple[str, str], list[list[EpisodeResult]]] = {}
+    groups: dict[tuple[str, str], dict[str, list[EpisodeResult]]] = {}  # (method, scenario) -> seed folder -> episodes
     skipped = []
     for ref in find_runs(roots):
         try:
@@ -198,16 +209,21 @@ def run_bench(episodes: int = 200, workers: int = 2, roots: list[Path] | None = 
             skipped.append(f"{display(ref.path)}: {exc}")
             print(f"bench: skipped {skipped[-1]}", file=sys.stderr)
             continue
-        groups.setdefault((ref.method, ref.scenario), []).append(results)
-    rows += [aggregate(m, s, per_seed) for (m, s), per_seed in sorted(groups.items())]
+        groups.setdefault((ref.method, ref.scenario), {})[ref.seed_name] = results
+    per_seed = {key: list(seeds.values()) for key, seeds in sorted(groups.items())}
+    rows += [aggregate(m, s, runs) for (m, s), runs in per_seed.items()]
     overall = {}
     for method in sorted({m for m, _ in groups}):
-        tasks = [per_seed for (m, _), per_seed in sorted(groups.items()) if m == method]
+        tasks = [runs for (m, _), runs in per_seed.items() if m == method]
         if len(tasks) > 1 and not math.isnan(iqm_of_seeds(tasks)["iqm"]):
             overall[method] = {**iqm_of_seeds(tasks), "scenarios": len(tasks), "seeds": sum(map(len, tasks))}
-    paired = [paired_with_baseline(m, s, per_seed, reference[("constant_speed", s)])
-              for (m, s), per_seed in sorted(groups.items()) if ("constant_speed", s) in reference]
-    csv_path, md_path = write_results(rows, out_dir, episodes, paired, overall=overall, skipped=skipped)
+    paired = [paired_with_baseline(m, s, runs, reference[("constant_speed", s)])
+              for (m, s), runs in per_seed.items() if ("constant_speed", s) in reference]
+    versus = [paired_runs(method, s, groups[(method, s)], groups[(baseline, s)])
+              for method, baseline in HEAD_TO_HEAD for s in scenario_names()
+              if (method, s) in groups and (baseline, s) in groups]
+    csv_path, md_path = write_results(rows, out_dir, episodes, paired, overall=overall, skipped=skipped,
+                                      versus=versus)
     if progress:
         print(f"wrote {display(csv_path)} and {display(md_path)}")
     return rows

@@ -77,3 +77,23 @@ def test_resumed_run_equals_uninterrupted_run(algo, tmp_path, monkeypatch):
     # the resumed run records its new total_steps: both folders hold the same resolved config
     assert yaml.safe_load((b / "config.yaml").read_text()) == yaml.safe_load((a / "config.yaml").read_text())
     assert yaml.safe_load((b / "config.yaml").read_text())["total_steps"] == n
+
+
+def test_best_checkpoint_is_the_latest_of_equal_windows():
+    """A saturated window (every episode a success) must not freeze best.pt at the first one."""
+    from collections import deque
+
+    from dgmrl_sumo.training.base import BaseTrainer
+
+    trainer = BaseTrainer.__new__(BaseTrainer)
+    trainer.config, trainer.best_score, trainer.step = {"n_envs": 1}, -float("inf"), 0
+    trainer.recent = deque(maxlen=3)
+    trainer.log = type("Log", (), {"rows": []})()
+    saved = []
+    trainer.save_checkpoint = lambda name, include_buffer: saved.append((name, trainer.step))
+    for step, ret in [(100, 1.0), (200, 1.0), (300, 1.0), (400, 1.0), (500, -1.0), (600, 1.0)]:
+        trainer.step = step
+        trainer.recent.append((ret, ret > 0))
+        trainer.log.rows.append({"step": step, "length": 10})
+        trainer._maybe_save_best()
+    assert saved == [("best.pt", 300), ("best.pt", 400)]  # full windows only; ties go to the later one

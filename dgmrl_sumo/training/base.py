@@ -284,9 +284,12 @@ class BaseTrainer:
             bar.set_postfix(ep=self.episodes, success20=f"{row['success_rate_20']:.2f}")
 
     def _maybe_save_best(self) -> None:
-        """best.pt: the paper's rule, the best mean return over a full window of the learner's episodes."""
+        """best.pt: the paper's rule, the best mean return over a full window of the learner's
+        episodes; of equal windows the latest. The sparse return saturates (20 successes in 20
+        episodes is the most a window can hold): keeping the first such window would pick a policy
+        just after the warm-up and ignore everything learnt after it."""
         score = float(np.mean([r for r, _ in self.recent]))
-        if self._window_is_the_learners() and score > self.best_score:
+        if self._window_is_the_learners() and score >= self.best_score:
             self.best_score = score
             self.save_checkpoint("best.pt", include_buffer=False)
 

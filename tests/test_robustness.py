@@ -9,6 +9,7 @@ import textwrap
 import pytest
 import yaml
 
+from dgmrl_sumo.agents.run_files import checkpoint_of_run
 from dgmrl_sumo.core.errors import UserInputError
 from dgmrl_sumo.core.paths import PROJECT_ROOT
 from dgmrl_sumo.rollout.episodes import EpisodeResult
@@ -36,7 +37,7 @@ def _torch_object_file(path):
 
 BROKEN = {
     "garbage": lambda p: p.write_bytes(b"not a checkpoint" * 64),
-    "truncated": lambda p: p.write_bytes((COMMITTED / "checkpoints" / "last.pt").read_bytes()[:200_000]),
+    "truncated": lambda p: p.write_bytes(checkpoint_of_run(COMMITTED).read_bytes()[:200_000]),
     "python_objects": _torch_object_file,
 }
 
@@ -177,7 +178,7 @@ def test_checkpoint_with_weights_that_do_not_fit_is_one_line(tmp_path):
     from dgmrl_sumo.agents.common import load_checkpoint
     from dgmrl_sumo.drivers.learned import load_policy
 
-    ck = load_checkpoint(COMMITTED / "checkpoints" / "last.pt")
+    ck = load_checkpoint(checkpoint_of_run(COMMITTED))
     nets = ck["agent"]["nets"]
     name = next(k for k, v in nets.items() if v.dim() == 2)
     nets[name] = nets[name][:, :3].clone()

@@ -10,7 +10,6 @@ what small matrices, many small ops and Python overhead cost.
 from __future__ import annotations
 
 import json
-import time
 from collections.abc import Callable
 from typing import Any
 
@@ -24,23 +23,9 @@ from dgmrl_sumo.core.config import load_config
 from dgmrl_sumo.core.device import resolve_device
 from dgmrl_sumo.core.errors import UserInputError
 from dgmrl_sumo.models import EncoderConfig
-from dgmrl_sumo.perf.update import DEFAULT_SPACE, random_batch
+from dgmrl_sumo.perf.update import DEFAULT_SPACE, best_seconds, random_batch, sync_of
 
 METHODS = ("dgmrl", "eprl", "sac_lstm", "dgmrl_gcn", "dgmrl_gcn_gru", "dgmrl_concat")
-
-
-def _best_seconds(fn: Callable[[], Any], calls: int, repeats: int, sync: Callable[[], None]) -> float:
-    """The best of `repeats` windows of `calls` calls, per call (other processes only slow a window)."""
-    fn()
-    sync()
-    best = float("inf")
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        for _ in range(calls):
-            fn()
-        sync()
-        best = min(best, (time.perf_counter() - t0) / calls)
-    return best
 
 
 def _flops(fn: Callable[[], Any]) -> int:
@@ -51,7 +36,7 @@ def _flops(fn: Callable[[], Any]) -> int:
 
 def _figures(prefix: str, fn: Callable[[], Any], calls: int, repeats: int, sync) -> dict[str, float]:
     flops = _flops(fn)
-    seconds = _best_seconds(fn, calls, repeats, sync)
+    seconds = best_seconds(fn, calls, repeats, sync)
     return {f"{prefix}_gflop": round(flops / 1e9, 4), f"{prefix}_ms": round(seconds * 1e3, 3),
             f"{prefix}_gflops_achieved": round(flops / seconds / 1e9, 2)}
 
@@ -60,12 +45,8 @@ def sgemm_gflops(n: int = 1024, device: str = "cpu", repeats: int = 5) -> float:
     """GFLOP/s of an n x n fp32 matrix product (2 n^3 FLOPs) on `device`, best of `repeats`."""
     dev = resolve_device(device)
     a, b = torch.randn(n, n, device=dev), torch.randn(n, n, device=dev)
-    seconds = _best_seconds(lambda: a @ b, calls=5, repeats=repeats, sync=_sync_of(dev))
+    seconds = best_seconds(lambda: a @ b, calls=5, repeats=repeats, sync=sync_of(dev))
     return round(2 * n**3 / seconds / 1e9, 1)
-
-
-def _sync_of(dev: torch.device) -> Callable[[], None]:
-    return (lambda: torch.cuda.synchronize(dev)) if dev.type == "cuda" else (lambda: None)
 
 
 def method_agent(method: str, device: torch.device, batch_size: int, prior_members: int):
@@ -87,7 +68,7 @@ def roofline(methods: tuple[str, ...] = METHODS, device: str = "cpu", batch_size
     the same for one prior-fitting step (batch 64, one member) and one acting step (batch 1) of
     DGMRL's policy and of its K-member prior."""
     dev = resolve_device(device)
-    sync = _sync_of(dev)
+    sync = sync_of(dev)
     peak = sgemm_gflops(device=str(dev))
     out: dict[str, Any] = {"device": str(dev), "threads": torch.get_num_threads(), "batch_size": batch_size,
                            "sgemm_gflops": peak, "methods": {}}

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -47,6 +48,27 @@ def random_obs(spec: Any, n: int, rng: np.random.Generator) -> dict[str, np.ndar
     return out
 
 
+def best_seconds(fn: Callable[[], Any], calls: int, repeats: int, sync: Callable[[], None], warmup: int = 1) -> float:
+    """The best of `repeats` windows of `calls` calls, per call, after `warmup` calls (other
+    processes only ever slow a window down)."""
+    for _ in range(warmup):
+        fn()
+    sync()
+    best = float("inf")
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        for _ in range(calls):
+            fn()
+        sync()
+        best = min(best, (time.perf_counter() - t0) / calls)
+    return best
+
+
+def sync_of(dev: torch.device) -> Callable[[], None]:
+    """What waits for the device to finish queued work (nothing on the CPU)."""
+    return (lambda: torch.cuda.synchronize(dev)) if dev.type == "cuda" else (lambda: None)
+
+
 def random_batch(spec: Any, batch_size: int, rng: np.random.Generator, device: torch.device,
                  prior: ExpertPrior | None = None) -> Batch:
     """A replay batch of random observations on `device`; with a prior, its outputs cached as the
@@ -82,20 +104,7 @@ def benchmark_updates(encoder_cfg: EncoderConfig, obs_space: Any = None, batch_s
     agent = SACKL(spec, 2, encoder_cfg, cfg or SACKLConfig(batch_size=batch_size), prior, dev)
     batch = random_batch(spec, batch_size, rng, dev, prior if cache_prior else None)
 
-    def sync():
-        if dev.type == "cuda":
-            torch.cuda.synchronize(dev)
-
-    for _ in range(3):
-        agent.update(batch)
-    sync()
-    best = float("inf")
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        for _ in range(n_updates):
-            agent.update(batch)
-        sync()
-        best = min(best, (time.perf_counter() - t0) / n_updates)
+    best = best_seconds(lambda: agent.update(batch), n_updates, repeats, sync_of(dev), warmup=3)
     return {"updates_per_s": 1.0 / best, "ms_per_update": best * 1e3, "batch_size": batch_size,
             "device": str(dev), "threads": torch.get_num_threads(),
             "encoder": encoder_cfg.to_dict(), "prior_k": prior_k,

@@ -19,7 +19,7 @@ from torch.utils.flop_counter import FlopCounterMode
 
 from dgmrl_sumo.agents.prior import ExpertPrior, PriorConfig
 from dgmrl_sumo.agents.sac_kl import SACKL, SACKLConfig
-from dgmrl_sumo.core.config import load_config
+from dgmrl_sumo.core.config import available_algos, load_config
 from dgmrl_sumo.core.device import resolve_device
 from dgmrl_sumo.core.errors import UserInputError
 from dgmrl_sumo.models import EncoderConfig
@@ -97,6 +97,8 @@ def main_roofline(args) -> int:
     torch.set_num_threads(args.threads)
     methods = tuple(args.methods or METHODS)
     for method in methods:
+        if method not in available_algos():
+            raise UserInputError(f"--methods {method}: unknown method (choose from {', '.join(available_algos())})")
         if load_config(method)["family"] != "sac_kl":
             raise UserInputError(f"--methods {method}: not a sac_kl-family method (ppo and gail update on rollouts)")
     print(json.dumps(roofline(methods, device=args.device, batch_size=args.batch_size)))

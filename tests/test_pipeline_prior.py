@@ -76,3 +76,18 @@ def test_bad_ensemble_settings_fail_before_any_work(data_dirs):
     with pytest.raises(UserInputError, match="encoder.modalities: unknown value 'sound'"):
         pipeline.ensure_prior(tiny_config(**{"prior.encoder.modalities": "sound"}), progress=False)
     assert not (data_dirs / "data").exists()
+
+
+def test_other_observation_settings_record_their_own_demonstrations(data_dirs):
+    """A prior of other observation settings learns from demonstrations observed with them, kept
+    apart from the default ones (which stay where a fresh clone's committed prior expects them)."""
+    config = tiny_config(**{"env.n_nodes": 6, "prior.dagger_rounds": 0})
+    prior, _, _ = pipeline.ensure_prior(config, progress=False)
+    demos = pipeline.demos_path("roundabout_easy", {"n_nodes": 6, "radius": 40.0})
+    assert demos.name == "demos_expert_n_nodes6.npz"
+    assert load_demos(demos)["node_features"].shape[2] == 6
+    pushed = list((data_dirs / "data" / "roundabout_easy").glob("demos_pushed_*.npz"))
+    assert [p.name for p in pushed] == ["demos_pushed_2_n_nodes6.npz"]
+    assert load_demos(pushed[0])["adjacency"].shape[2:] == (6, 6)
+    assert not pipeline.demos_path("roundabout_easy").exists()
+    assert prior.spec["node_features"][0][1] == 6

@@ -29,6 +29,8 @@ MAX_SPEED = 10.0  # m/s at action a0 = +1
 LANE_CHANGE_THRESHOLD = 1.0 / 3.0
 #: env options a trained policy depends on (the config's `env` section)
 OBS_SETTINGS = ("n_nodes", "radius", "tau", "density")
+#: DrivingEnv's values of OBS_SETTINGS (density None: the scenario's own)
+OBS_DEFAULTS = {"n_nodes": 10, "radius": 40.0, "tau": 10.0, "density": None}
 
 
 def check_obs_keys(keys) -> tuple[str, ...]:
@@ -84,3 +86,12 @@ def env_kwargs_of(config: dict) -> dict[str, Any]:
     if not env.get("density"):
         kwargs.pop("density", None)
     return kwargs
+
+
+def obs_settings_tag(env_kwargs: dict) -> str:
+    """A file-name suffix for the observation settings in `env_kwargs` that differ from DrivingEnv's
+    ('' when none do, e.g. '_n_nodes16_radius60'): recordings made with other settings hold other
+    observations, so they go to other files."""
+    parts = [f"{k}{env_kwargs[k]:g}" if isinstance(env_kwargs[k], (int, float)) else f"{k}-{env_kwargs[k]}"
+             for k in OBS_SETTINGS if env_kwargs.get(k) is not None and env_kwargs[k] != OBS_DEFAULTS[k]]
+    return "".join(f"_{p}" for p in parts)

@@ -121,14 +121,15 @@ def record_pushed(scenario: str, sigma: float, seeds: list[int], env_kwargs: dic
 
 
 def record_demos(scenario: str, episodes: int, out: Path, seed: int = 0, driver: str = "expert",
-                 max_attempts_factor: int = 3, progress: bool = True) -> dict:
-    """Record `episodes` successful episodes of `driver` on training traffic into `out`.
+                 max_attempts_factor: int = 3, progress: bool = True, env_kwargs: dict | None = None) -> dict:
+    """Record `episodes` successful episodes of `driver` on training traffic into `out`, observed
+    with `env_kwargs` (DrivingEnv's observation settings: graph size, radius, tau, density).
 
     Reset seeds are seed, seed + 1, ...; failed episodes are skipped (their seeds are not reused)."""
     if episodes < 1:
         raise UserInputError(f"--episodes: must be >= 1, got {episodes}")
     policy = make_reference_policy(driver)
-    env = DrivingEnv(scenario, split="train", **policy.env_kwargs)
+    env = DrivingEnv(scenario, split="train", **{**(env_kwargs or {}), **policy.env_kwargs})
     kept: list[dict[str, list]] = []
     attempts = 0
     bar = tqdm(total=episodes, desc=f"demos {scenario}", disable=not progress, unit="ep")

@@ -44,7 +44,7 @@ from dgmrl_sumo.core.errors import UserInputError
 from dgmrl_sumo.core.files import atomic_file, check_writable
 from dgmrl_sumo.core.paths import PROJECT_ROOT, display
 from dgmrl_sumo.drivers.learned import PriorPolicy
-from dgmrl_sumo.envs.spec import OBS_SETTINGS, env_kwargs_of
+from dgmrl_sumo.envs.spec import OBS_SETTINGS, env_kwargs_of, obs_settings_tag
 from dgmrl_sumo.evaluation.stats import summarise
 from dgmrl_sumo.models import EncoderConfig
 from dgmrl_sumo.rollout.episodes import drive_episodes, iter_episodes
@@ -60,17 +60,21 @@ PUSHED_SEED_BASE = 50_000
 PIPELINE_KEYS = ("demo_episodes", "pushed_episodes", "push_sigma", "dagger_rounds", "dagger_episodes", "encoder")
 
 
-def demos_path(scenario: str) -> Path:
-    return DATA_DIR / scenario / "demos_expert.npz"
+def demos_path(scenario: str, env_kwargs: dict | None = None) -> Path:
+    """data/<scenario>/demos_expert.npz; other observation settings than the env's defaults
+    (env_kwargs) get their own file, e.g. demos_expert_radius60.npz."""
+    return DATA_DIR / scenario / f"demos_expert{obs_settings_tag(env_kwargs or {})}.npz"
 
 
-def ensure_demos(scenario: str, episodes: int, seed: int = 0, progress: bool = True, force: bool = False) -> Path:
-    """Expert demonstrations for `scenario` holding at least `episodes` episodes (recorded from reset
-    seed `seed` on when missing). Users take exactly the count they need (load_demos(episodes=...))."""
-    path = demos_path(scenario)
+def ensure_demos(scenario: str, episodes: int, env_kwargs: dict | None = None, seed: int = 0,
+                 progress: bool = True, force: bool = False) -> Path:
+    """Expert demonstrations for `scenario`, observed with `env_kwargs`, holding at least `episodes`
+    episodes (recorded from reset seed `seed` on when missing). Users take exactly the count they
+    need (load_demos(episodes=...))."""
+    path = demos_path(scenario, env_kwargs)
     if not force and _holds(path, episodes):
         return path
-    record_demos(scenario, episodes, path, seed=seed, progress=progress)
+    record_demos(scenario, episodes, path, seed=seed, progress=progress, env_kwargs=env_kwargs)
     return path
 
 
@@ -86,8 +90,8 @@ def _holds(path: Path, episodes: int, **meta) -> bool:
 def ensure_pushed(scenario: str, episodes: int, sigma: float, env_kwargs: dict, seed: int = 0,
                   progress: bool = True) -> Path:
     """DART-style demonstrations (SUMO's driver, pushed off its speed now and then) holding at least
-    `episodes` episodes, recorded when missing: data/<scenario>/demos_pushed_<sigma>.npz."""
-    path = DATA_DIR / scenario / f"demos_pushed_{sigma:g}.npz"
+    `episodes` episodes, recorded when missing: data/<scenario>/demos_pushed_<sigma>[<settings>].npz."""
+    path = DATA_DIR / scenario / f"demos_pushed_{sigma:g}{obs_settings_tag(env_kwargs)}.npz"
     if _holds(path, episodes, seed=seed):
         return path
     # episode i of seed k: reset seed base + k * 10000 + i, so a longer file starts with a shorter one
@@ -148,9 +152,9 @@ def fit_prior(config: dict, data: dict, device: str = "cpu", progress: bool = Tr
 def train_prior(config: dict, device: str = "cpu", progress: bool = True):
     """Demonstrations -> prior -> DAgger rounds; the round that drove best on training traffic."""
     p, scenario = config["prior"], config["scenario"]
-    demos = ensure_demos(scenario, p["demo_episodes"], seed=p["seed"], progress=progress)
-    datasets = [load_demos(demos, episodes=p["demo_episodes"])]
     env_kwargs = env_kwargs_of(config)
+    demos = ensure_demos(scenario, p["demo_episodes"], env_kwargs, seed=p["seed"], progress=progress)
+    datasets = [load_demos(demos, episodes=p["demo_episodes"])]
     if p["pushed_episodes"]:
         pushed = ensure_pushed(scenario, p["pushed_episodes"], p["push_sigma"], env_kwargs, p["seed"], progress)
         datasets.append(load_demos(pushed, episodes=p["pushed_episodes"]))
@@ -204,8 +208,8 @@ def ensure_prior(config: dict, device: str = "cpu", progress: bool = True) -> tu
 
 def _ensure_prior(config: dict, device: str, progress: bool) -> tuple[Any, Path, dict]:
     scenario = config["scenario"]
-    demos = ensure_demos(scenario, config["prior"]["demo_episodes"], seed=config["prior"]["seed"],
-                         progress=progress)
+    demos = ensure_demos(scenario, config["prior"]["demo_episodes"], env_kwargs_of(config),
+                         seed=config["prior"]["seed"], progress=progress)
     key = prior_key(config, demos)
     committed = COMMITTED_DIR / scenario / "prior.pt"
     cached = DATA_DIR / scenario / f"prior_{key}.pt"
@@ -264,7 +268,7 @@ def main_prior(args) -> int:
     if args.episodes > 0:
         seeds = list(range(args.episodes))
         episodes = list(iter_episodes(args.scenario, {"prior": str(path)}, seeds, workers=args.workers,
-                                      env_kwargs={"split": "test"}))
+                                      env_kwargs={**env_kwargs_of(config), "split": "test"}))
         result.update({f"prior_{k}": v for k, v in summarise(episodes).items()})
     print(json.dumps(result))
     return 0

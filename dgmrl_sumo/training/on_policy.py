@@ -28,6 +28,7 @@ from dgmrl_sumo.agents.gail import GAILConfig, GAILDiscriminator
 from dgmrl_sumo.agents.ppo import build_ppo_agent
 from dgmrl_sumo.buffers.demos import load_demos
 from dgmrl_sumo.buffers.rollout import RolloutBuffer, compute_gae
+from dgmrl_sumo.envs.spec import env_kwargs_of
 from dgmrl_sumo.models import EncoderConfig
 from dgmrl_sumo.training import artifacts
 from dgmrl_sumo.training.base import BaseTrainer
@@ -55,7 +56,8 @@ class PPOTrainer(BaseTrainer):
         run_demos = self.run_dir / DEMOS_FILE
         if not run_demos.is_file():
             with artifacts.scenario_lock(c["scenario"]):
-                path = artifacts.ensure_demos(c["scenario"], cfg.demo_episodes, seed=c["seed"], progress=self.progress)
+                path = artifacts.ensure_demos(c["scenario"], cfg.demo_episodes, env_kwargs_of(c), seed=c["seed"],
+                                              progress=self.progress)
             shutil.copyfile(path, run_demos)
         disc = GAILDiscriminator(space, 2, EncoderConfig.from_dict(c["encoder"]), cfg, device=self.device)
         data = load_demos(run_demos, episodes=cfg.demo_episodes)

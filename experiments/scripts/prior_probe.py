@@ -2,7 +2,7 @@
 
     # one row: expert demos (+ pushed-expert episodes) -> prior -> DAgger rounds, each scored closed-loop
     .venv/bin/python experiments/scripts/prior_probe.py probe --scenario left_turn --out runs/probes/G \
-        --pushed 40 --rounds 0 --eval-episodes 80
+        --pushed 40 --rounds 0 --eval-episodes 80          # --radius / --n-nodes: other graph settings
     # a fitted prior on training traffic (reset seeds 100000+, driven without the labeller)
     .venv/bin/python experiments/scripts/prior_probe.py measure data/left_turn/prior_<key>.pt --episodes 40
 
@@ -23,6 +23,7 @@ import torch
 from dgmrl_sumo.agents.prior import ExpertPrior, PriorConfig
 from dgmrl_sumo.buffers.demos import LABELLED, concat_datasets, episodes_dataset, load_demos
 from dgmrl_sumo.drivers.learned import PriorPolicy
+from dgmrl_sumo.envs.spec import OBS_DEFAULTS
 from dgmrl_sumo.models import EncoderConfig
 from dgmrl_sumo.rollout.episodes import drive_episodes, iter_episodes
 from dgmrl_sumo.rollout.record import PolicyBehaviour, record_demos, record_labelled, record_pushed
@@ -46,12 +47,14 @@ def probe(a) -> None:
         with open(out / "log.jsonl", "a") as fh:
             fh.write(json.dumps(row) + "\n")
 
+    obs = observation_settings(a)
     demo_file = out / f"demos_{a.demos}.npz"
     if not demo_file.is_file():
-        record_demos(a.scenario, a.demos, demo_file, seed=0, progress=False)
+        record_demos(a.scenario, a.demos, demo_file, seed=0, progress=False, env_kwargs=obs)
     datasets = [load_demos(demo_file)]
     if a.pushed:
-        episodes, results = record_pushed(a.scenario, a.push_sigma, list(range(40000, 40000 + a.pushed)), progress=False)
+        episodes, results = record_pushed(a.scenario, a.push_sigma, list(range(40000, 40000 + a.pushed)), obs,
+                                          progress=False)
         datasets.append(episodes_dataset(episodes))
         emit(stage="pushed", success=rates(results)[0], steps=sum(len(e["actions"]) for e in episodes))
     modalities, graph_encoder = a.encoder.split(":")
@@ -71,24 +74,32 @@ def probe(a) -> None:
         prior.save(path)
         n = a.eval_episodes
         train = rates(iter_episodes(a.scenario, {"prior": str(path)}, list(range(50000, 50000 + n)),
-                                    env_kwargs={"split": "train"}))
-        test = rates(iter_episodes(a.scenario, {"prior": str(path)}, list(range(n)), env_kwargs={"split": "test"}))
+                                    env_kwargs={**obs, "split": "train"}))
+        test = rates(iter_episodes(a.scenario, {"prior": str(path)}, list(range(n)),
+                                   env_kwargs={**obs, "split": "test"}))
         emit(stage="round", round=r, samples=int(keep.sum()), fit_s=round(fit_s, 1),
              val_nll=round(metrics.get("val_nll", float("nan")), 3), train_success=train[0], train_collision=train[1],
              test_success=test[0], test_collision=test[1], episodes=n)
         if r == a.rounds:
             break
         seeds = list(range(30000 + r * 1000, 30000 + r * 1000 + a.dagger_episodes))
-        episodes, results = record_labelled(a.scenario, PolicyBehaviour(PriorPolicy(prior)), seeds, progress=False)
+        episodes, results = record_labelled(a.scenario, PolicyBehaviour(PriorPolicy(prior)), seeds, obs,
+                                            progress=False)
         datasets.append(episodes_dataset(episodes))
         emit(stage="dagger", round=r, rollout_success=rates(results)[0], steps=sum(len(e["actions"]) for e in episodes))
+
+
+def observation_settings(a) -> dict:
+    """DrivingEnv's observation options of the command line (graph size and radius)."""
+    return {"n_nodes": a.n_nodes, "radius": a.radius}
 
 
 def measure(a) -> None:
     prior = ExpertPrior.load(a.prior)
     scenario = a.scenario or Path(a.prior).parent.name
     seeds = list(range(DAGGER_SEED_BASE, DAGGER_SEED_BASE + a.episodes))
-    success, collision = rates(drive_episodes(scenario, PriorPolicy(prior), seeds, {}, True, f"prior {scenario}"))
+    success, collision = rates(drive_episodes(scenario, PriorPolicy(prior), seeds, observation_settings(a), True,
+                                              f"prior {scenario}"))
     print(json.dumps({"prior": a.prior, "scenario": scenario, "episodes": a.episodes,
                       "train_traffic_success": success, "train_traffic_collision": collision}))
 
@@ -119,6 +130,9 @@ def main() -> None:
     m.add_argument("--episodes", type=int, default=40)
     m.add_argument("--threads", type=int, default=1)
     m.set_defaults(func=measure)
+    for command in (p, m):
+        command.add_argument("--n-nodes", type=int, default=OBS_DEFAULTS["n_nodes"], help="graph node slots")
+        command.add_argument("--radius", type=float, default=OBS_DEFAULTS["radius"], help="graph radius, m")
     a = parser.parse_args()
     torch.set_num_threads(a.threads)
     a.func(a)

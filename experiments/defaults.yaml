@@ -6,6 +6,8 @@ scenario: left_turn
 seed: 0
 device: auto              # auto takes CUDA when present
 torch_threads: auto       # learner threads; auto = usable CPUs (max 4). Use 1 when several jobs share a small machine
+compile: false            # sac_kl training: torch.compile the graph encoder; the same updates (float tolerance), ~20% less time
+                          # per DGMRL update on CPU after ~30-80 s of compiling (BENCHMARKS.md); needs a C++ compiler
 total_steps: 200000       # the paper's 200k environment steps
 n_envs: 1                 # environment worker processes stepping while the learner updates
 env:

@@ -1,6 +1,7 @@
 """SACKL: critic learns on fixed data, KL pulls the policy to the prior, save/load round trip."""
 
 import io
+import shutil
 
 import numpy as np
 import pytest
@@ -247,3 +248,26 @@ def test_squashed_log_prob_matches_torch():
     torch.testing.assert_close(a, torch.tanh(mean + std * eps))
     torch.testing.assert_close(logp, dist.log_prob(a.clamp(-0.999999, 0.999999)).sum(-1),
                                rtol=1e-4, atol=1e-3)
+
+
+@pytest.mark.skipif(shutil.which("g++") is None and shutil.which("c++") is None,
+                    reason="torch.compile on the CPU needs a C++ compiler")
+def test_compiled_graph_encoder_learns_the_same_as_eager():
+    """`compile: true` is a speed option only: the same updates and actions within float tolerance."""
+    enc = tiny_enc(modalities="both", graph_encoder="stc_dgnn", fusion="attention")
+    cfg = SACKLConfig(lr=1e-3, hidden=(32, 32), seed=1)
+    eager = SACKL(SPACE, 2, enc, cfg, prior=tiny_prior())
+    compiled = SACKL(SPACE, 2, enc, cfg, prior=tiny_prior()).compile()
+    for seed in range(3):
+        batch = fixed_batch(seed)
+        torch.manual_seed(seed)  # the same policy sample for both
+        a = eager.update(batch)
+        torch.manual_seed(seed)
+        b = compiled.update(batch)
+        assert a == pytest.approx(b, rel=1e-4, abs=1e-5)
+        # the gradients of this update (Adam's steps would magnify float noise in near-zero ones)
+        for (name, p), (_, q) in zip(eager.nets.named_parameters(), compiled.nets.named_parameters()):
+            if p.grad is not None:
+                torch.testing.assert_close(q.grad, p.grad, rtol=1e-3, atol=1e-6, msg=lambda m, name=name: f"{name}: {m}")
+    obs = random_obs(1, np.random.default_rng(9))
+    np.testing.assert_allclose(compiled.act(obs, deterministic=True), eager.act(obs, deterministic=True), atol=1e-5)

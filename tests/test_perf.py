@@ -12,3 +12,25 @@ def test_roofline_reports_flops_rates_and_the_sgemm_beside_them():
     assert row["update_fraction_of_sgemm"] == pytest.approx(row["update_gflops_achieved"] / out["sgemm_gflops"], abs=2e-3)
     for part in ("prior_fit_step", "act_policy", "act_prior"):
         assert all(v > 0 for v in out[part].values())
+
+
+def test_bench_train_times_from_the_end_of_the_first_update(monkeypatch):
+    """The first update is left out of both rates (with `compile: true` it compiles for seconds)."""
+    import time
+
+    from dgmrl_sumo.agents.sac_kl import SACKL
+    from dgmrl_sumo.perf.train import bench_train
+
+    original, calls = SACKL.update, []
+
+    def slow_first(self, batch):
+        calls.append(1)
+        if len(calls) == 1:
+            time.sleep(3.0)
+        return original(self, batch)
+
+    monkeypatch.setattr(SACKL, "update", slow_first)
+    out = bench_train("roundabout_easy", "sac_lstm", steps=6, warmup=40)  # a batch (32) in the buffer
+    assert out["steps"] == 6 and out["compile"] is False and len(calls) >= 6
+    assert out["updates_per_s"] > 1.0  # a 3 s update among them would give < 1/3 s
+    assert out["env_steps_per_s"] > 5 / 3.0

@@ -213,6 +213,15 @@ class SACKL:
         self.n_updates = 0
         self._acting_only = False  # set by from_state_dict when the prior was left out
 
+    def compile(self) -> SACKL:
+        """torch.compile the graph encoders' forward (online, target, the actor's own): the STC-DGNN's
+        many small elementwise ops fuse, the results stay equal within float tolerance. The first
+        update and the first act() pay for compiling (one graph per batch size)."""
+        for encoder in (self.encoder, self.encoder_target, self.actor_encoder):
+            if encoder is not None and encoder.graph is not None:
+                encoder.graph.forward = torch.compile(encoder.graph.forward, dynamic=False)
+        return self
+
     # ------------------------------------------------------------------ helpers
     @property
     def alpha(self) -> float:

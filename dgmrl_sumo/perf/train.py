@@ -25,17 +25,17 @@ from dgmrl_sumo.training.on_policy import PPOTrainer
 
 @contextlib.contextmanager
 def _timed_updates(cls, stats: dict):
-    """Count and time every call of cls.update while the block runs."""
+    """Time every call of cls.update while the block runs (stats["update_s"]: their durations)."""
     original = cls.update
 
     def update(self, *args, **kwargs):
         t = time.perf_counter()
-        stats.setdefault("first_update_at", t)
         try:
             return original(self, *args, **kwargs)
         finally:
-            stats["update_s"] = stats.get("update_s", 0.0) + time.perf_counter() - t
-            stats["updates"] = stats.get("updates", 0) + 1
+            done = time.perf_counter()
+            stats.setdefault("first_update_done_at", done)
+            stats.setdefault("update_s", []).append(done - t)
 
     cls.update = update
     try:
@@ -57,7 +57,8 @@ def bench_train(scenario: str, algo: str = "dgmrl", steps: int = 300, device: st
                 warmup: int = 64, overrides: dict | None = None) -> dict:
     """End-to-end env steps/s of training with the method's default update schedule.
 
-    sac_kl family: timed from the first update (after `warmup` random steps) to the end.
+    sac_kl family: timed from the end of the first update (after `warmup` random steps; with
+    `compile: true` the first update and the first action compile) to the end, over `steps` - 1 steps.
     ppo family (PPO, GAIL): the whole run of `steps` steps including worker start-up, so give it at
     least one rollout (ppo.rollout_steps, 1024 by default) to include an update.
     """
@@ -80,16 +81,18 @@ def bench_train(scenario: str, algo: str = "dgmrl", steps: int = 300, device: st
             start = time.perf_counter()
             trainer.run()
             end = time.perf_counter()
-    if "first_update_at" not in stats:
+    if "update_s" not in stats:
         raise UserInputError(f"bench-train: no update ran in {steps} steps (a PPO rollout is "
                              f"{config['ppo']['rollout_steps']} steps per env)")
-    timed_from = stats["first_update_at"] if sac_family else start
+    timed_from, timed_steps = (stats["first_update_done_at"], steps - 1) if sac_family else (start, steps)
+    # the first sac_kl update also compiles (compile: true): left out where there are others
+    update_s = stats["update_s"][1:] if sac_family and len(stats["update_s"]) > 1 else stats["update_s"]
     return {
         "scenario": scenario, "algo": algo, "device": str(resolve_device(device)), "n_envs": config["n_envs"],
-        "torch_threads": config["torch_threads"],
-        "steps": steps, "env_steps_per_s": round(steps / (end - timed_from), 2),
-        "updates_per_s": round(stats["updates"] / stats["update_s"], 3),
-        "timed": "from the first update" if sac_family else "whole run incl. start-up",
+        "torch_threads": config["torch_threads"], "compile": bool(config["compile"]),
+        "steps": steps, "env_steps_per_s": round(timed_steps / (end - timed_from), 2),
+        "updates_per_s": round(len(update_s) / sum(update_s), 3),
+        "timed": "from the end of the first update" if sac_family else "whole run incl. start-up",
     }
 
 

@@ -32,6 +32,8 @@ class Trainer(BaseTrainer):
                 prior, path, _ = ensure_prior(c, device=self.device, progress=self.progress)
                 shutil.copyfile(path, run_prior)
         self.agent = build_agent(c, self.venv.single_observation_space, prior, self.device)
+        if c.get("compile", False):  # absent in the config.yaml of runs from before the key
+            self.agent.compile()
         extras = self.agent.buffer_extras()
         # the frozen prior's mean/std per frame, computed by the buffer in batched chunks
         self.buffer = ReplayBuffer(c["sac"]["buffer_size"], self.venv.single_observation_space, 2,

@@ -118,3 +118,26 @@ def test_exported_run_acts_like_the_original(tmp_data, tmp_path):
     source = checkpoint_of_run(run)  # best.pt, or last.pt while no best exists yet
     assert (slim / "checkpoints" / source.name).stat().st_size < source.stat().st_size
     assert (slim / "config.yaml").is_file() and (slim / "prior.pt").is_file()
+
+
+def test_exported_runs_of_a_scenario_share_its_prior(tmp_data, tmp_path):
+    """checkpoints/<scenario>/<method>/seed<k>/prior.pt links to an identical checkpoints/<scenario>/prior.pt;
+    a run with another prior keeps its own copy, and re-exporting never writes through the link."""
+    import shutil
+
+    from dgmrl_sumo.agents.run_files import checkpoint_of_run, export_run
+
+    run = tmp_path / "run"
+    run_trainer("dgmrl", run, STEPS)
+    scenario_dir = tmp_path / "checkpoints" / "left_turn"
+    scenario_dir.mkdir(parents=True)
+    shutil.copyfile(run / "prior.pt", scenario_dir / "prior.pt")
+    out = export_run(run, scenario_dir / "dgmrl" / "seed0", checkpoint_of_run(run).name)
+    assert (out / "prior.pt").is_symlink() and (out / "prior.pt").samefile(scenario_dir / "prior.pt")
+    obs = random_obs(load_policy(run=run).agent.spec, 2, np.random.default_rng(1))
+    assert np.array_equal(load_policy(run=out).act(obs), load_policy(run=run).act(obs))
+    shared = (scenario_dir / "prior.pt").read_bytes()
+    (run / "prior.pt").write_bytes(b"another prior")
+    export_run(run, out, checkpoint_of_run(run).name)
+    assert not (out / "prior.pt").is_symlink() and (out / "prior.pt").read_bytes() == b"another prior"
+    assert (scenario_dir / "prior.pt").read_bytes() == shared

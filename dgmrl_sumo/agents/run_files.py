@@ -2,6 +2,7 @@
 exported form of a run (no replay buffer, no optimiser moments)."""
 from __future__ import annotations
 
+import filecmp
 import shutil
 from pathlib import Path
 
@@ -41,6 +42,20 @@ def export_run(run: str | Path, out: str | Path, checkpoint: str = "best.pt") ->
     for name in ("config.yaml", "training_log.csv", "prior.pt"):
         src, dst = run / name, out / name
         if src.is_file() and not (dst.exists() and dst.samefile(src)):  # out may be run itself
+            if dst.is_symlink():  # a shared prior from an earlier export: never write through it
+                dst.unlink()
             shutil.copyfile(src, dst)
+    _link_shared_prior(out)
     atomic_torch_save(slim, out / "checkpoints" / checkpoint)
     return out
+
+
+def _link_shared_prior(out: Path) -> None:
+    """Make out/prior.pt a relative link to an identical prior.pt two folders up: the committed runs
+    of a scenario (checkpoints/<scenario>/<method>/seed<k>) then share checkpoints/<scenario>/prior.pt
+    instead of holding a 12 MB copy each."""
+    prior, shared = out / "prior.pt", out.parent.parent / "prior.pt"
+    if (prior.is_file() and not prior.is_symlink() and shared.is_file()
+            and not shared.samefile(prior) and filecmp.cmp(prior, shared, shallow=False)):
+        prior.unlink()
+        prior.symlink_to(Path("..") / ".." / "prior.pt")

@@ -36,7 +36,8 @@ sac:
   warmup_steps: 5000      # random actions before learning (EPRL)
   updates_per_step: 1      # gradient updates per environment step
   hidden: [256, 256]
-  actor_encoder: detached  # detached: the actor reads the critic's encoder features; separate: its own
+  actor_encoder: detached  # detached: the actor reads the critic's encoder features; shared: and its KL term trains
+                           # that encoder too (the Q term stays detached); separate: the actor has its own encoder
   alpha: 0.002            # KL weight (EPRL's "value penalty" with fixed alpha)
   kl_budget: null         # a number: tune alpha so that KL(pi || prior) stays near it
   kl_in_value: true       # the KL in V's target (the paper's value penalty); false: actor only (EPRL's tuned variant)

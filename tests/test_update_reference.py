@@ -21,7 +21,8 @@ ENCODER = EncoderConfig(modalities="both", graph_encoder="stc_dgnn", fusion="att
 def reference_gradients(nets: dict[str, nn.Module], cfg: SACKLConfig, batch: Batch, eps: torch.Tensor,
                         p_mean: torch.Tensor, p_std: torch.Tensor) -> dict[str, dict[str, torch.Tensor]]:
     """The gradients of the losses as the paper writes them, each differentiated on its own:
-    {network: {parameter: gradient}} (critic: Q and V losses; actor: the actor loss)."""
+    {network: {parameter: gradient}} (critic: Q and V losses; actor: the actor loss). With
+    actor_encoder "shared" the encoder also takes the gradient of the actor's KL term."""
     enc, q1, q2, v, actor = (nets[k] for k in ("encoder", "q1", "q2", "v", "actor"))
     obs, nxt = batch.obs, batch.next_obs
     with torch.no_grad():
@@ -31,6 +32,8 @@ def reference_gradients(nets: dict[str, nn.Module], cfg: SACKLConfig, batch: Bat
 
     mean, std = actor(feat.detach())
     a_pi = (mean + std * eps).clamp(-1.0, 1.0)
+    shared = cfg.actor_encoder == "shared"
+    mean, std = actor(feat) if shared else (mean, std)
     kl = (0.5 * ((std / p_std) ** 2 + ((mean - p_mean) / p_std) ** 2 - 1 - 2 * torch.log(std / p_std))).sum(-1)
     frozen_q1, frozen_q2 = copy.deepcopy(q1).requires_grad_(False), copy.deepcopy(q2).requires_grad_(False)
     q_pi = torch.min(frozen_q1(feat.detach(), a_pi), frozen_q2(feat.detach(), a_pi))
@@ -39,20 +42,22 @@ def reference_gradients(nets: dict[str, nn.Module], cfg: SACKLConfig, batch: Bat
     actor_loss = (cfg.alpha * kl - q_pi).mean()
 
     out = {}
-    for loss, names in ((q_loss + v_loss, ("encoder", "q1", "q2", "v")), (actor_loss, ("actor",))):
+    critic_loss = q_loss + v_loss + (cfg.alpha * kl.mean() if shared else 0.0)  # only the encoder sees the KL
+    for loss, names in ((critic_loss, ("encoder", "q1", "q2", "v")), (actor_loss, ("actor",))):
         params = [(n, pn, p) for n in names for pn, p in nets[n].named_parameters()]
-        grads = torch.autograd.grad(loss, [p for _, _, p in params], allow_unused=True)
+        grads = torch.autograd.grad(loss, [p for _, _, p in params], allow_unused=True, retain_graph=True)
         for (n, pn, p), g in zip(params, grads):
             out.setdefault(n, {})[pn] = torch.zeros_like(p) if g is None else g
     return out
 
 
-@pytest.mark.parametrize("kl_in_value", [True, False])
-def test_one_update_equals_the_reference(kl_in_value):
+@pytest.mark.parametrize("kl_in_value,actor_encoder", [(True, "detached"), (False, "detached"), (True, "shared")])
+def test_one_update_equals_the_reference(kl_in_value, actor_encoder):
     torch.manual_seed(0)
     prior = ExpertPrior(SPACE, 2, EncoderConfig(modalities="graph", graph_encoder="gcn", graph_hidden=8),
                         PriorConfig(members=2, hidden=(16,)))
-    cfg = SACKLConfig(lr=1e-2, alpha=0.5, hidden=(16,), kl_in_value=kl_in_value, tau=0.1, seed=3)
+    cfg = SACKLConfig(lr=1e-2, alpha=0.5, hidden=(16,), kl_in_value=kl_in_value, tau=0.1, seed=3,
+                      actor_encoder=actor_encoder)
     agent = SACKL(SPACE, 2, ENCODER, cfg, prior=prior)
     rng = np.random.default_rng(1)
 

@@ -23,7 +23,10 @@ Shared encoder (speed; the method's losses are unchanged): one critic encoder is
 and V losses and feeds Q1, Q2 and V; its polyak copy (with V's copy) is V_target. The actor reads
 the critic features detached (as in SAC-AE / DrQ), so one update runs the encoder forward+backward
 once on s and the target encoder forward once on s'. ``actor_encoder="separate"`` gives the actor
-its own encoder (trained by the actor loss) instead. The prior's mean/std can be cached per frame
+its own encoder (trained by the actor loss) instead. ``actor_encoder="shared"`` keeps one encoder
+but lets the actor's KL term train it too (the -Q term stays detached, so the encoder is never
+pushed to raise Q): the features then also carry what the prior's actions depend on, which the
+sparse-reward critic losses alone may not teach, at the cost of one more actor-head forward. The prior's mean/std can be cached per frame
 in the replay buffer (``buffer_extras()``, ``prior_stats()``): the prior is frozen, so cached values
 are exact and save the K member forwards per update.
 """
@@ -60,6 +63,7 @@ from dgmrl_sumo.models import EncoderConfig, build_encoder
 from dgmrl_sumo.models.heads import GaussianPolicyHead, QHead, VHead, mlp
 
 PRIOR_MEAN, PRIOR_STD = "prior_mean", "prior_std"
+ACTOR_ENCODERS = ("detached", "shared", "separate")
 LOG_STD_MIN, LOG_STD_MAX = -5.0, 2.0
 
 
@@ -80,7 +84,7 @@ class SACKLConfig(ConfigSection):
     warmup_steps: int = 5_000
     updates_per_step: int = 1
     hidden: tuple[int, ...] = (256, 256)
-    actor_encoder: str = "detached"  # "detached" critic features or "separate" encoder
+    actor_encoder: str = "detached"  # critic features: "detached", or "shared" (KL trains them); "separate" encoder
     alpha: float = 0.002  # the KL (or entropy) weight; the initial value when it is tuned
     kl_budget: float | None = None  # with a prior: tune alpha so that the KL stays near this (nats per step)
     kl_in_value: bool = True  # False: the KL regularises the actor only, V learns the task's value
@@ -95,9 +99,9 @@ class SACKLConfig(ConfigSection):
 
     def __post_init__(self) -> None:
         self.hidden = tuple(int(h) for h in self.hidden)
-        if self.actor_encoder not in ("detached", "separate"):
+        if self.actor_encoder not in ACTOR_ENCODERS:
             raise UserInputError(f"sac.actor_encoder: unknown value {self.actor_encoder!r} "
-                                 "(choose from 'detached', 'separate')")
+                                 f"(choose from {', '.join(map(repr, ACTOR_ENCODERS))})")
         if self.alpha < 0:
             raise UserInputError(f"sac.alpha: must be >= 0, got {self.alpha}")
         if self.alpha == 0 and (self.kl_budget is not None or (not self.use_prior and self.auto_entropy)):
@@ -308,7 +312,10 @@ class SACKL:
         a_pi, log_pi = self._sample(mean, std, torch.randn_like(mean))
         if self.prior is not None:
             p_mean, p_std = self._prior_dist(batch, obs)
-            penalty = kl_diag_gaussians(mean, std, p_mean, p_std)
+            if self.cfg.actor_encoder == "shared":  # the KL's gradient also reaches the encoder
+                penalty = kl_diag_gaussians(*self.actor(feat), p_mean, p_std)
+            else:
+                penalty = kl_diag_gaussians(mean, std, p_mean, p_std)
         else:
             penalty = log_pi
         # Q heads frozen here: the actor loss moves only the actor; the V target is detached

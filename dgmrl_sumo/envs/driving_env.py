@@ -149,6 +149,7 @@ class DrivingEnv(gym.Env):
         self._steps = 0
         self._episode_seed: int | None = None
         self._states = None
+        self._road: tuple[str, int] | None = None
         self._route_shape = None
         self._done = True
         self._state_file: str | None = None
@@ -322,6 +323,11 @@ class DrivingEnv(gym.Env):
     def states(self):
         """VehicleStates of the last observed step (ego at row 0; centres, headings, speeds), or None."""
         return self._states
+
+    @property
+    def ego_road(self) -> tuple[str, int] | None:
+        """(edge id, lane index) of the ego at the last step; junction-internal edges start with ':'."""
+        return self._road
 
 
 def _branch_state_file() -> str:

@@ -27,12 +27,12 @@ SEED_BASE = 300_000
 
 
 def policy_spec(text: str):
-    """A reference driver's name, a run folder or a prior file."""
+    """A reference driver's name, a run folder, a run's checkpoint (RUN/checkpoints/*.pt) or a prior file."""
     path = Path(text)
     if path.is_dir():
         return {"run": text}
     if path.suffix == ".pt":
-        return {"prior": text}
+        return {"checkpoint": text} if path.parent.name == "checkpoints" else {"prior": text}
     return text
 
 
@@ -58,7 +58,7 @@ def lowest_approach_speed(env: DrivingEnv, policy, seed: int) -> tuple[float, bo
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("policies", nargs="+", help="reference driver names, run folders or prior files")
+    p.add_argument("policies", nargs="+", help="reference driver names, run folders, checkpoints or prior files")
     p.add_argument("--scenario", default="left_turn")
     p.add_argument("--episodes", type=int, default=60)
     a = p.parse_args()

@@ -13,7 +13,9 @@ resources:
   gpus: 0
   memory_gb: 2                  # ~1 GB of replay buffer at 50k transitions
 retries: 3
-set: {}                         # torch_threads is left to the runner: the machine's CPUs / --parallel
+set:                            # torch_threads is left to the runner: the machine's CPUs / --parallel
+  compile: true                 # 5-15% more env steps/s for the STC-DGNN methods (BENCHMARKS.md); runs from
+                                # before it (left_turn dgmrl and eprl, roundabout_hard eprl) ran without
 overrides: {}
 grid:
   - methods: [gail, ppo, sac_lstm, eprl, dgmrl]                # Table I

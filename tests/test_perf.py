@@ -32,5 +32,5 @@ def test_bench_train_times_from_the_end_of_the_first_update(monkeypatch):
     monkeypatch.setattr(SACKL, "update", slow_first)
     out = bench_train("roundabout_easy", "sac_lstm", steps=6, warmup=40)  # a batch (32) in the buffer
     assert out["steps"] == 6 and out["compile"] is False and len(calls) >= 6
-    assert out["updates_per_s"] > 1.0  # with the 3 s update among them: < 1/3 per s
+    assert out["updates_per_s"] > 5.0  # with the 3 s update among them: at most len(calls) / 3 s, ~2
     assert out["timed"] == "from the end of the first update" and out["env_steps_per_s"] > 0

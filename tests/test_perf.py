@@ -15,22 +15,30 @@ def test_roofline_reports_flops_rates_and_the_sgemm_beside_them():
 
 
 def test_bench_train_times_from_the_end_of_the_first_update(monkeypatch):
-    """The first update is left out of both rates (with `compile: true` it compiles for seconds)."""
-    import time
+    """The first update is left out of both rates (with `compile: true` it compiles for seconds).
+    bench-train reads a fake clock here: the first update takes 3 s of it, every reading 1 ms."""
+    import types
 
     from dgmrl_sumo.agents.sac_kl import SACKL
-    from dgmrl_sumo.perf.train import bench_train
+    from dgmrl_sumo.perf import train as train_module
 
+    clock = {"now": 0.0}
+
+    def perf_counter():
+        clock["now"] += 1e-3
+        return clock["now"]
+
+    monkeypatch.setattr(train_module, "time", types.SimpleNamespace(perf_counter=perf_counter))
     original, calls = SACKL.update, []
 
     def slow_first(self, batch):
         calls.append(1)
         if len(calls) == 1:
-            time.sleep(3.0)
+            clock["now"] += 3.0
         return original(self, batch)
 
     monkeypatch.setattr(SACKL, "update", slow_first)
-    out = bench_train("roundabout_easy", "sac_lstm", steps=6, warmup=40)  # a batch (32) in the buffer
+    out = train_module.bench_train("roundabout_easy", "sac_lstm", steps=6, warmup=40)  # a batch (32) in the buffer
     assert out["steps"] == 6 and out["compile"] is False and len(calls) >= 6
-    assert out["updates_per_s"] > 5.0  # with the 3 s update among them: at most len(calls) / 3 s, ~2
-    assert out["timed"] == "from the end of the first update" and out["env_steps_per_s"] > 0
+    assert out["updates_per_s"] == pytest.approx(1 / 1e-3)  # one reading apart; the 3 s update would give < 3/s
+    assert out["timed"] == "from the end of the first update" and out["env_steps_per_s"] > 100  # with it: ~2

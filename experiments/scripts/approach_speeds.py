@@ -40,17 +40,12 @@ def lowest_approach_speed(env: DrivingEnv, policy, seed: int) -> tuple[float, bo
     """(the ego's lowest speed before it first enters a junction, whether the episode succeeded)."""
     obs, info = env.reset(seed=seed)
     policy.reset(seed)
-    lowest = float("inf")
+    lowest, decided = float("inf"), False
     while True:
         road = env.ego_road
-        if road is not None and not road[0].startswith(":"):
+        decided = decided or (road is not None and road[0].startswith(":"))  # in the junction: decided
+        if road is not None and not decided:
             lowest = min(lowest, float(env.states.kinematics()[0, 3]))
-        elif road is not None:
-            break  # in the junction: the decision has been taken; drive the episode out
-        obs, _, terminated, truncated, info = env.step(policy.act(obs))
-        if terminated or truncated:
-            return lowest, bool(info.get("is_success"))
-    while True:
         obs, _, terminated, truncated, info = env.step(policy.act(obs))
         if terminated or truncated:
             return lowest, bool(info.get("is_success"))

@@ -216,6 +216,17 @@ def test_an_unwritable_output_is_one_line_before_any_work(tmp_path, blocker, arg
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a_file"]  # nothing half-written
 
 
+@pytest.mark.parametrize("algo, setting, shown", [
+    ("eprl", "sac.actor_encoder=foo", "sac.actor_encoder: unknown value 'foo'"),
+    ("eprl", "sac.tau=5", "sac: need 0 < tau <= 1"),
+    ("ppo", "ppo.epochs=0", "ppo.epochs: must be an integer >= 1"),
+])
+def test_a_bad_agent_setting_is_one_line_before_the_run_folder_exists(tmp_path, algo, setting, shown):
+    proc = run_cli("train", "--algo", algo, "--steps", 10, "--out", tmp_path / "run", "--set", setting)
+    assert proc.returncode == 2 and shown in one_line(proc)
+    assert not (tmp_path / "run").exists()  # nothing half-written: no prior copied, no checkpoints folder
+
+
 def test_plot_skips_a_broken_training_log_and_draws_the_rest(tmp_path, capsys):
     from dgmrl_sumo.report.plot import plot_curves
 

@@ -5,6 +5,8 @@ from pathlib import Path
 
 import yaml
 
+from dgmrl_sumo.agents.ppo import PPOConfig
+from dgmrl_sumo.agents.sac_kl import SACKLConfig
 from dgmrl_sumo.core.config import load_config, parse_set
 from dgmrl_sumo.core.errors import UserInputError
 from dgmrl_sumo.core.files import check_writable
@@ -43,8 +45,13 @@ def config_from_args(args) -> tuple[dict, Path]:
     for key in ("n_envs", "total_steps"):
         if config[key] < 1:
             raise UserInputError(f"{key}: must be >= 1, got {config[key]!r}")
-    if config["family"] == "sac_kl" and config["sac"]["use_prior"]:
-        check_prior_settings(config)  # before the run folder exists
+    # the agent's and the prior's settings, before the run folder exists
+    if config["family"] == "sac_kl":
+        SACKLConfig.from_dict(config["sac"], seed=int(config["seed"]))
+        if config["sac"]["use_prior"]:
+            check_prior_settings(config)
+    else:
+        PPOConfig.from_dict(config["ppo"], seed=int(config["seed"]))
     run_dir = Path(args.out) if args.out else default_run_dir(config)
     if (run_dir / "checkpoints" / "last.pt").exists():
         raise UserInputError(f"{display(run_dir)}: already holds a run (pass --resume / RESUME=1, or another --out)")

@@ -192,7 +192,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="folders to search, repeatable (default: runs/ and checkpoints/)")
     p.add_argument("--campaign", action="append", metavar="FILE", help=campaign_help)
     p.add_argument("--out", default=None, metavar="DIR", help="where bench.csv and bench.md go (default: results/)")
-    p.add_argument("--no-reference", action="store_true", help="skip the expert/constant_speed rows")
+    p.add_argument("--no-reference", action="store_true", help="skip the reference rows (expert, constant_speed, each scenario's committed prior)")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.set_defaults(func=_lazy("dgmrl_sumo.report.bench", "main_bench"))
 

@@ -120,6 +120,7 @@ def test_paired_comparison_matches_episodes_by_seed(tmp_path, monkeypatch):
     monkeypatch.setattr(bench, "evaluate_run", lambda path, **kw: ([_episode(i, True) for i in range(6)], {}))
     monkeypatch.setattr(bench, "reference_episodes", lambda *a, **kw: {
         ("expert", "left_turn"): [_episode(i, True) for i in range(6)], ("constant_speed", "left_turn"): baseline})
+    monkeypatch.setattr(bench, "prior_episodes", lambda *a, **kw: {})
     rows = run_bench(episodes=6, roots=[root], out_dir=tmp_path / "results", progress=False)
     assert [(r["method"], r["success_rate"]) for r in rows] == [("expert", 1.0), ("constant_speed", 0.5), ("dgmrl", 1.0)]
     md = (tmp_path / "results" / "bench.md").read_text()
@@ -142,6 +143,37 @@ def test_dgmrl_is_paired_with_eprl_seed_by_seed(tmp_path, monkeypatch):
     md = (tmp_path / "results" / "bench.md").read_text()
     # seed 0: wins on episodes 1, 3; seed 1: wins on 2, loses on 0
     assert "| roundabout_hard | 8 | 3 | 1 | 0.62 |" in md and "DGMRL against EPRL" in md
+
+
+def test_kl_runs_are_paired_with_their_own_prior(tmp_path, monkeypatch):
+    import dgmrl_sumo.report.bench as bench
+
+    root = tmp_path / "runs"
+    dgmrl = _fabricated_run(root, "left_turn", "dgmrl", 0, [(100, 0.5)])
+    (dgmrl / "prior.pt").write_bytes(b"left_turn prior")
+    _fabricated_run(root, "left_turn", "sac_lstm", 0, [(100, 0.5)])  # no prior: not paired
+    committed = tmp_path / "checkpoints"
+    (committed / "left_turn").mkdir(parents=True)
+    (committed / "left_turn" / "prior.pt").write_bytes(b"left_turn prior")
+    monkeypatch.setattr(bench, "CHECKPOINTS_DIR", committed)
+    monkeypatch.setattr(bench, "evaluate_run", lambda path, **kw: ([_episode(i, i != 3) for i in range(4)], {}))
+    prior_outcomes = [True, False, False, True]  # the run wins 1 and 2, loses 3
+    evaluated = []
+
+    def fake_prior(path, scenario, episodes, workers, progress):
+        evaluated.append((path.parent.name, scenario))
+        return [_episode(i, ok) for i, ok in enumerate(prior_outcomes)]
+
+    monkeypatch.setattr(bench, "evaluate_prior", fake_prior)
+    monkeypatch.setattr(bench, "reference_episodes", lambda *a, **kw: {})
+    rows = run_bench(episodes=4, roots=[root], out_dir=tmp_path / "results", progress=False)
+    assert sorted(evaluated) == [("left_turn", "left_turn"), ("seed0", "left_turn")]
+    assert ("prior", "left_turn", 0.5) in [(r["method"], r["scenario"], r["success_rate"]) for r in rows]
+    md = (tmp_path / "results" / "bench.md").read_text()
+    assert "| expert prior alone | 0.500 [" in md
+    assert "| DGMRL | left_turn | 4 | 0.750 | 0.500 | 2 | 1 | 1 |" in md
+    assert "| SAC | left_turn" not in md.split("Against its own prior")[1].split("##")[0]
+    assert "ALGO=prior" not in md
 
 
 def test_markdown_lists_untrained_methods():

@@ -9,6 +9,10 @@ import fcntl
 import math
 import os
 import shutil
+import signal
+import subprocess
+import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -193,6 +197,47 @@ def test_ray_retries_a_killed_task_which_resumes(request, tiny_prior, tmp_path, 
     assert int(marker.read_text()) == KILL_AT  # the first try died; the retry finished the run
     assert [s.state for s in campaign_status(campaign)] == ["done", "done"]
     assert_same_runs(campaign, request.getfixturevalue("reference"))
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    stat = Path(f"/proc/{pid}/stat")
+    return not (stat.is_file() and stat.read_text().split(")")[-1].split()[0] == "Z")  # a zombie is gone
+
+
+def _wait_for(condition, seconds: float) -> bool:
+    deadline = time.monotonic() + seconds
+    while time.monotonic() < deadline:
+        if condition():
+            return True
+        time.sleep(0.2)
+    return condition()
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGKILL], ids=["SIGTERM", "SIGKILL"])
+def test_stopping_the_campaign_stops_its_workers(tmp_path, sig):
+    """A campaign stopped by SIGTERM or SIGKILL leaves no worker training on, unwatched."""
+    path = tiny_campaign(tmp_path, grid=[{"methods": ["ppo"], "scenarios": ["left_turn"], "seeds": [0]}])
+    marker = tmp_path / "worker_pid"
+    env = {**os.environ, "DGMRL_TEST_HANG_MARKER": str(marker), "DGMRL_CACHE": str(tmp_path / "cache"),
+           "PYTHONPATH": os.pathsep.join(filter(None, [str(FAULTS), os.environ.get("PYTHONPATH")]))}
+    campaign = subprocess.Popen([sys.executable, "-m", "dgmrl_sumo", "campaign", "run", str(path)], env=env,
+                                stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    try:
+        assert _wait_for(lambda: marker.is_file() and marker.read_text(), 300), "the worker never started training"
+        worker = int(marker.read_text())
+        assert _alive(worker)
+        campaign.send_signal(sig)
+        campaign.wait(timeout=60)
+        assert _wait_for(lambda: not _alive(worker), 60), f"worker {worker} trains on after the campaign's {sig.name}"
+    finally:
+        campaign.kill()
+        campaign.wait()
+    if sig == signal.SIGTERM:
+        assert campaign.returncode == 130 and "interrupted" in campaign.stderr.read()
 
 
 BAD = {

@@ -146,6 +146,34 @@ def test_a_smaller_evaluation_never_replaces_a_larger_one_and_runs_are_not_writt
     assert {p: p.read_bytes() for p in run.rglob("*") if p.is_file()} == before  # the run folder untouched
 
 
+def test_a_prior_is_evaluated_once_per_contents(tmp_path, monkeypatch):
+    import dgmrl_sumo.evaluation.evaluate as evaluate
+
+    asked = []
+
+    def fake_iter_episodes(scenario, spec, seeds, workers, env_kwargs):
+        asked.append((spec, list(seeds)))
+        return iter(_episodes(seeds))
+
+    monkeypatch.setattr(evaluate, "iter_episodes", fake_iter_episodes)
+    store = tmp_path / "store"
+    (tmp_path / "a").mkdir()
+    prior = tmp_path / "a" / "prior.pt"
+    prior.write_bytes(b"prior weights")
+    (tmp_path / "b").mkdir()
+    (tmp_path / "b" / "prior.pt").symlink_to(prior)  # a committed run's link to its scenario's prior
+    first = evaluate.evaluate_prior(prior, "left_turn", episodes=4, progress=False, store_dir=store)
+    assert [r.seed for r in first] == [0, 1, 2, 3] and asked == [({"prior": str(prior)}, [0, 1, 2, 3])]
+    again = evaluate.evaluate_prior(tmp_path / "b" / "prior.pt", "left_turn", episodes=4, progress=False,
+                                    store_dir=store)
+    assert [r.success for r in again] == [r.success for r in first] and len(asked) == 1  # same bytes
+    prior.write_bytes(b"refitted prior")
+    evaluate.evaluate_prior(prior, "left_turn", episodes=4, progress=False, store_dir=store)
+    assert len(asked) == 2  # new contents, new evaluation
+    with pytest.raises(UserInputError, match="no such prior"):
+        evaluate.evaluate_prior(tmp_path / "missing.pt", "left_turn", progress=False, store_dir=store)
+
+
 def test_an_exported_evaluation_serves_its_copy(tmp_path, monkeypatch):
     import dgmrl_sumo.evaluation.evaluate as evaluate
 

@@ -3,10 +3,14 @@
 A process per run (spawned, so nothing of the parent's torch or SUMO state is shared) keeps a
 crash, a kill or a memory blow-up to the run it hit: it is reported and the other runs go on.
 A run that did not finish is not retried here; the next `campaign run` resumes it from last.pt.
+Stopping the campaign (Ctrl-C, SIGTERM, even SIGKILL) stops its workers too: none trains on
+unwatched, writing into run folders that a later `campaign run` would then share with it.
 """
 from __future__ import annotations
 
+import ctypes
 import multiprocessing as mp
+import os
 import signal
 import sys
 from collections.abc import Callable
@@ -15,8 +19,22 @@ from multiprocessing.connection import wait
 from dgmrl_sumo.campaign.spec import RunSpec
 from dgmrl_sumo.campaign.worker import one_line, read_state, run_one, write_state
 
+PR_SET_PDEATHSIG = 1  # linux/prctl.h
 
-def _child(spec: RunSpec, torch_threads: int) -> None:
+
+def _stop_with_parent(parent_pid: int) -> None:
+    """Have the kernel send this process SIGTERM when the campaign process dies, however it dies
+    (Linux; elsewhere only a Ctrl-C or SIGTERM of the campaign stops its workers)."""
+    try:
+        ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
+    except (OSError, AttributeError):
+        return
+    if os.getppid() != parent_pid:  # it died before prctl took effect
+        sys.exit(1)
+
+
+def _child(spec: RunSpec, torch_threads: int, parent_pid: int) -> None:
+    _stop_with_parent(parent_pid)
     try:
         run_one(spec, torch_threads)
     except Exception as exc:  # noqa: BLE001 - recorded in campaign_run.json, the parent reports it
@@ -45,11 +63,12 @@ def run_local(jobs: list[tuple[RunSpec, int]], parallel: int,
     ctx = mp.get_context("spawn")
     pending = list(jobs)
     active: dict = {}
+    previous = signal.signal(signal.SIGTERM, _interrupted)  # so that `finally` stops the workers
     try:
         while pending or active:
             while pending and len(active) < parallel:
                 spec, threads = pending.pop(0)
-                proc = ctx.Process(target=_child, args=(spec, threads), name=f"campaign {spec.name}")
+                proc = ctx.Process(target=_child, args=(spec, threads, os.getpid()), name=f"campaign {spec.name}")
                 proc.start()
                 active[proc.sentinel] = (proc, spec)
             for sentinel in wait(list(active)):
@@ -57,6 +76,11 @@ def run_local(jobs: list[tuple[RunSpec, int]], parallel: int,
                 proc.join()
                 report(spec, exit_reason(spec, proc.exitcode, proc.pid))
     finally:
+        signal.signal(signal.SIGTERM, previous)
         for proc, _ in active.values():  # interrupted: stop the runs still going (they resume later)
             proc.terminate()
             proc.join()
+
+
+def _interrupted(signum, frame):
+    raise KeyboardInterrupt  # the CLI prints "interrupted" and exits with 130

@@ -11,6 +11,7 @@ CATALOGUE_PATH = EXPERIMENTS_DIR / "scenarios.yaml"
 NETWORKS_DIR = PROJECT_ROOT / "networks"
 ROUTES_DIR = PROJECT_ROOT / "routes"
 EGO_ROUTES = ROUTES_DIR / "ego.rou.xml"
+CHECKPOINTS_DIR = PROJECT_ROOT / "checkpoints"  # committed runs and each scenario's default prior.pt
 
 
 def resolve(path: str | os.PathLike, base: Path = PROJECT_ROOT) -> Path:

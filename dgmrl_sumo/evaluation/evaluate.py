@@ -145,20 +145,40 @@ def evaluate_run(run: Path, episodes: int = 200, workers: int = 2, seed: int = 0
     if episodes < 1:
         raise UserInputError(f"--episodes: must be >= 1, got {episodes}")
     key, checkpoint, config = run_eval_key(run, scenario)
+    exported = read_stored(run / "eval.csv", run / "eval.json", key) if reuse else {}
+    results = _stored_or_run(key, {"checkpoint": str(checkpoint)}, list(range(seed, seed + episodes)), exported,
+                             workers, progress, f"evaluate {display(run)}", reuse, store_dir)
+    return results, config
+
+
+def evaluate_prior(prior: Path, scenario: str, episodes: int = 200, workers: int = 2, progress: bool = True,
+                   store_dir: Path | None = None) -> list[EpisodeResult]:
+    """An expert prior (a prior.pt) driving alone, by its mixture mean, on test episodes
+    0..episodes-1; kept in the evaluation store by the prior's contents, as a checkpoint is."""
+    prior = Path(prior)
+    if not prior.is_file():
+        raise UserInputError(f"{display(prior)}: no such prior")
+    key = EvalKey(_file_digest(prior), scenario, scenario_digest(scenario))
+    return _stored_or_run(key, {"prior": str(prior)}, list(range(episodes)), {}, workers, progress,
+                          f"prior {display(prior)}", True, store_dir)
+
+
+def _stored_or_run(key: EvalKey, driver: dict, seeds: list[int], known: dict[int, EpisodeResult], workers: int,
+                   progress: bool, desc: str, reuse: bool, store_dir: Path | None) -> list[EpisodeResult]:
+    """The episodes `seeds` of `driver` under `key`: from `known`, then the store, the rest run and
+    added to the store (never replacing more stored episodes by fewer)."""
     store = key.store_files(store_dir)
     stored = read_stored(*store, key)
-    known = {**read_stored(run / "eval.csv", run / "eval.json", key), **stored} if reuse else {}
-    seeds = list(range(seed, seed + episodes))
+    known = {**known, **stored} if reuse else {}
     missing = [s for s in seeds if s not in known]
     if missing:
         check_writable(store[0], "evaluation store ($DGMRL_CACHE)")
-        new = tqdm(iter_episodes(key.scenario, {"checkpoint": str(checkpoint)}, missing, workers=workers,
-                                 env_kwargs={"split": key.split}),
-                   total=len(missing), desc=f"evaluate {display(run)}", disable=not progress, unit="ep")
+        new = tqdm(iter_episodes(key.scenario, driver, missing, workers=workers, env_kwargs={"split": key.split}),
+                   total=len(missing), desc=desc, disable=not progress, unit="ep")
         fresh = {r.seed: r for r in new}
         known.update(fresh)
         write_stored(*store, key, {**stored, **fresh})
-    return [known[s] for s in seeds], config
+    return [known[s] for s in seeds]
 
 
 def export_evaluation(run: Path, key: EvalKey, out: Path, store_dir: Path | None = None) -> int:

@@ -4,7 +4,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from dgmrl_sumo.core.paths import PROJECT_ROOT
+from dgmrl_sumo.core.paths import CHECKPOINTS_DIR, PROJECT_ROOT
 
 
 @dataclass
@@ -16,7 +16,7 @@ class RunRef:
 
 
 def default_roots() -> list[Path]:
-    return [PROJECT_ROOT / "runs", PROJECT_ROOT / "checkpoints"]
+    return [PROJECT_ROOT / "runs", CHECKPOINTS_DIR]
 
 
 def find_runs(roots: list[Path]) -> list[RunRef]:

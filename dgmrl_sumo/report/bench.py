@@ -6,7 +6,9 @@ seeds of each seed's success rate; the 95% Wilson interval is over all pooled te
 Every method is also compared with constant_speed on the very same test episodes (same seeds, so
 the same traffic): wins, losses and the exact two-sided McNemar p-value, a sharper test of "better
 than constant_speed" than comparing two intervals. DGMRL and EPRL are compared the same way with
-each other, seed k against seed k.
+each other, seed k against seed k. Each scenario's committed prior (checkpoints/<scenario>/prior.pt)
+drives the test episodes alone as a reference row, and every KL-regularised run is paired with the
+prior.pt it was trained with: does the SAC stage improve on its prior?
 Where a method has 3 or more seeds, the interquartile mean of the seeds' success rates and its
 stratified-bootstrap interval (dgmrl_sumo.evaluation.stats) are given too, per scenario and over scenarios.
 A run that cannot be evaluated (a broken checkpoint) is reported on one line and left out.
@@ -27,9 +29,9 @@ from tqdm import tqdm
 from dgmrl_sumo.campaign.spec import campaign_roots
 from dgmrl_sumo.core.errors import UserInputError, WorkerFailed
 from dgmrl_sumo.core.files import atomic_write_text, check_writable
-from dgmrl_sumo.core.paths import EXPERIMENTS_DIR, PROJECT_ROOT, display
+from dgmrl_sumo.core.paths import CHECKPOINTS_DIR, EXPERIMENTS_DIR, PROJECT_ROOT, display
 from dgmrl_sumo.drivers.reference import BENCHMARK_DRIVERS
-from dgmrl_sumo.evaluation.evaluate import evaluate_run
+from dgmrl_sumo.evaluation.evaluate import evaluate_prior, evaluate_run
 from dgmrl_sumo.evaluation.runs import default_roots, find_runs
 from dgmrl_sumo.evaluation.stats import (
     MIN_SEEDS_FOR_IQM,
@@ -48,6 +50,8 @@ TABLE1_METHODS = {"gail": "GAIL", "ppo": "PPO", "sac_lstm": "SAC", "eprl": "EPRL
 TABLE2_METHODS = {"dgmrl_gcn": "GCN", "dgmrl_gcn_gru": "GCN+GRU", "dgmrl": "STC-DGNN"}
 TABLE3_METHODS = {"dgmrl_concat": "Concat", "dgmrl": "Attention"}
 ABLATION_SCENARIOS = ("left_turn", "roundabout_hard")  # the paper's Tables II and III
+PRIOR_ROW = "prior"  # a scenario's committed expert prior, driving alone
+ROW_LABELS = {PRIOR_ROW: "expert prior alone", **TABLE1_METHODS}
 HEAD_TO_HEAD = (("dgmrl", "eprl"),)  # the paper's key claim, compared on the same seeds and episodes
 PAPER_DIR = EXPERIMENTS_DIR / "paper_reference"
 
@@ -64,6 +68,12 @@ def reference_episodes(episodes: int, workers: int, progress: bool,
                 iter_episodes(scenario, driver, seeds, workers=workers, env_kwargs={"split": "test"}),
                 total=episodes, desc=f"{driver} {scenario}", disable=not progress, unit="ep", leave=False))
     return out
+
+
+def prior_episodes(episodes: int, workers: int, progress: bool) -> dict[tuple[str, str], list[EpisodeResult]]:
+    """{("prior", scenario): test episodes 0..episodes-1} of every scenario with a committed prior."""
+    return {(PRIOR_ROW, s): evaluate_prior(CHECKPOINTS_DIR / s / "prior.pt", s, episodes, workers, progress)
+            for s in scenario_names() if (CHECKPOINTS_DIR / s / "prior.pt").is_file()}
 
 
 def _fmt_rate(row: dict | None) -> str:
@@ -100,9 +110,11 @@ def _iqm_section(rows: list[dict], overall: dict[str, dict]) -> list[str]:
 
 def format_markdown(rows: list[dict], episodes: int, paired: list[PairedComparison] | None = None, *,
                     overall: dict[str, dict] | None = None, skipped: list[str] | None = None,
-                    versus: list[PairedComparison] | None = None) -> str:
+                    versus: list[PairedComparison] | None = None,
+                    vs_prior: list[tuple[PairedComparison, float]] | None = None) -> str:
     """bench.md: our tables (with reference drivers and not-trained rows), the paired comparisons
-    with constant_speed and of DGMRL with EPRL (`versus`), IQMs (`overall`: per method over scenarios), the paper's figures and the
+    with constant_speed, of DGMRL with EPRL (`versus`) and of each KL run with its prior (`vs_prior`:
+    the comparison and the prior's success rate), IQMs (`overall`: per method over scenarios), the paper's figures and the
     runs that could not be evaluated (`skipped`, one line each)."""
     by_key = {(r["method"], r["scenario"]): r for r in rows}
     scenarios = scenario_names()
@@ -118,15 +130,14 @@ def format_markdown(rows: list[dict], episodes: int, paired: list[PairedComparis
         "| method | " + " | ".join(scenarios) + " | seeds |",
         "|---|" + "---|" * (len(scenarios) + 1),
     ]
-    methods = list(BENCHMARK_DRIVERS) + list(TABLE1_METHODS)
+    methods = [*BENCHMARK_DRIVERS, PRIOR_ROW, *TABLE1_METHODS]
     not_trained = []
     for m in methods:
         cells = [_fmt_rate(by_key.get((m, s))) for s in scenarios]
         seeds = sorted({str(by_key[(m, s)]["seeds"]) for s in scenarios if (m, s) in by_key}) or ["0"]
-        label = TABLE1_METHODS.get(m, m)
-        lines.append(f"| {label} | " + " | ".join(cells) + f" | {'/'.join(seeds)} |")
+        lines.append(f"| {ROW_LABELS.get(m, m)} | " + " | ".join(cells) + f" | {'/'.join(seeds)} |")
         for s in scenarios:
-            if (m, s) not in by_key and m not in BENCHMARK_DRIVERS:
+            if (m, s) not in by_key and m in TABLE1_METHODS:
                 not_trained.append(f"make train SCEN={s} ALGO={m}")
     lines += ["", "Collision / timeout rates and mean time to goal are in `results/bench.csv`.", ""]
     if paired:
@@ -144,6 +155,18 @@ def format_markdown(rows: list[dict], episodes: int, paired: list[PairedComparis
                   "in and EPRL fails; losses: the reverse; p: exact two-sided McNemar test.", "",
                   "| scenario | episodes | wins | losses | p |", "|---|---|---|---|---|"]
         lines += [f"| {c.scenario} | {c.episodes} | {c.wins} | {c.losses} | {c.p_value:.2g} |" for c in versus]
+        lines.append("")
+    if vs_prior:
+        lines += ["## Against its own prior (same seeds, same test episodes)", "",
+                  "Each KL-regularised run paired, episode by episode, with the prior.pt it was trained with, "
+                  "driving alone. wins: episodes the run succeeds in and its prior fails; losses: the reverse; "
+                  "p: exact two-sided McNemar test.", "",
+                  "| method | scenario | episodes | method's success | prior's success | wins | losses | p |",
+                  "|---|---|---|---|---|---|---|---|"]
+        for c, prior_rate in vs_prior:
+            rate = by_key[(c.method, c.scenario)]["success_rate"] if (c.method, c.scenario) in by_key else math.nan
+            lines.append(f"| {ROW_LABELS.get(c.method, c.method)} | {c.scenario} | {c.episodes} | {rate:.3f} | "
+                         f"{prior_rate:.3f} | {c.wins} | {c.losses} | {c.p_value:.2g} |")
         lines.append("")
     lines += _iqm_section(rows, overall or {})
     for title, table in (("Table II: graph encoder (ours)", TABLE2_METHODS), ("Table III: fusion (ours)", TABLE3_METHODS)):
@@ -191,6 +214,12 @@ def write_results(rows: list[dict], out_dir: Path, episodes: int,
     return csv_path, md_path
 
 
+def _skip(path: Path, exc: Exception) -> str:
+    line = f"{display(path)}: {exc}"
+    print(f"bench: skipped {line}", file=sys.stderr)
+    return line
+
+
 def run_bench(episodes: int = 200, workers: int = 2, roots: list[Path] | None = None,
               out_dir: Path | None = None, progress: bool = True, with_reference: bool = True) -> list[dict]:
     """Evaluate every run found plus the reference drivers; write results/bench.{csv,md}."""
@@ -198,18 +227,26 @@ def run_bench(episodes: int = 200, workers: int = 2, roots: list[Path] | None = 
         raise UserInputError(f"--episodes: must be >= 1, got {episodes}")
     roots = roots or default_roots()
     out_dir = check_writable(out_dir or PROJECT_ROOT / "results", "--out", folder=True)
-    reference = reference_episodes(episodes, workers, progress) if with_reference else {}
+    reference = {**reference_episodes(episodes, workers, progress),
+                 **prior_episodes(episodes, workers, progress)} if with_reference else {}
     rows = [aggregate(driver, scenario, [results]) for (driver, scenario), results in reference.items()]
     groups: dict[tuple[str, str], dict[str, list[EpisodeResult]]] = {}  # (method, scenario) -> seed folder -> episodes
+    own_priors: dict[tuple[str, str], dict[str, list[EpisodeResult]]] = {}  # the same, of each run's prior.pt
     skipped = []
     for ref in find_runs(roots):
         try:
             results, _ = evaluate_run(ref.path, episodes=episodes, workers=workers, progress=progress)
         except (UserInputError, WorkerFailed) as exc:  # one broken run must not hide the others
-            skipped.append(f"{display(ref.path)}: {exc}")
-            print(f"bench: skipped {skipped[-1]}", file=sys.stderr)
+            skipped.append(_skip(ref.path, exc))
             continue
         groups.setdefault((ref.method, ref.scenario), {})[ref.seed_name] = results
+        prior = ref.path / "prior.pt"
+        if prior.is_file():
+            try:
+                own_priors.setdefault((ref.method, ref.scenario), {})[ref.seed_name] = evaluate_prior(
+                    prior, ref.scenario, episodes, workers, progress)
+            except (UserInputError, WorkerFailed) as exc:
+                skipped.append(_skip(prior, exc))
     per_seed = {key: list(seeds.values()) for key, seeds in sorted(groups.items())}
     rows += [aggregate(m, s, runs) for (m, s), runs in per_seed.items()]
     overall = {}
@@ -222,8 +259,11 @@ def run_bench(episodes: int = 200, workers: int = 2, roots: list[Path] | None = 
     versus = [paired_runs(method, s, groups[(method, s)], groups[(baseline, s)])
               for method, baseline in HEAD_TO_HEAD for s in scenario_names()
               if (method, s) in groups and (baseline, s) in groups]
+    vs_prior = [(paired_runs(m, s, groups[(m, s)], priors),
+                 sum(r.success for seed in priors.values() for r in seed) / sum(map(len, priors.values())))
+                for (m, s), priors in sorted(own_priors.items()) if priors]
     csv_path, md_path = write_results(rows, out_dir, episodes, paired, overall=overall, skipped=skipped,
-                                      versus=versus)
+                                      versus=versus, vs_prior=vs_prior)
     if progress:
         print(f"wrote {display(csv_path)} and {display(md_path)}")
     return rows

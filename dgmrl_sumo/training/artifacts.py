@@ -42,7 +42,7 @@ from dgmrl_sumo.buffers.demos import LABELLED, concat_datasets, episodes_dataset
 from dgmrl_sumo.core.config import load_config, parse_set
 from dgmrl_sumo.core.errors import UserInputError
 from dgmrl_sumo.core.files import atomic_file, check_writable
-from dgmrl_sumo.core.paths import PROJECT_ROOT, display
+from dgmrl_sumo.core.paths import CHECKPOINTS_DIR, PROJECT_ROOT, display
 from dgmrl_sumo.drivers.learned import PriorPolicy
 from dgmrl_sumo.envs.spec import OBS_SETTINGS, env_kwargs_of, obs_settings_tag
 from dgmrl_sumo.evaluation.stats import summarise
@@ -52,7 +52,7 @@ from dgmrl_sumo.rollout.record import PolicyBehaviour, record_demos, record_labe
 
 # demonstrations and fitted priors; DGMRL_DATA moves them (a shared folder for a cluster, a temporary one)
 DATA_DIR = Path(os.environ["DGMRL_DATA"]) if os.environ.get("DGMRL_DATA") else PROJECT_ROOT / "data"
-COMMITTED_DIR = PROJECT_ROOT / "checkpoints"
+COMMITTED_DIR = CHECKPOINTS_DIR
 # reset seeds of the prior's own closed-loop episodes on training traffic (apart from the demos')
 DAGGER_SEED_BASE = 100_000
 PUSHED_SEED_BASE = 50_000

@@ -2,10 +2,10 @@
 
     .venv/bin/python experiments/scripts/compare_with_prior.py runs/campaigns/cpu/left_turn/dgmrl/seed0
 
-The run's episodes come from the evaluation store (`evaluate` and `campaign run` fill it; what
-is missing is evaluated here); the prior (the run's prior.pt) drives test episodes 0..N-1 here, its results kept in the run folder as
-prior_eval.csv so that a second call is instant. Prints one JSON line: both success rates with
-95% Wilson intervals, the episodes only one of them succeeds in, and the exact McNemar p-value.
+The run's episodes and its prior's (the run's prior.pt driving alone) come from the evaluation
+store, as `make bench` keeps them; what is missing is evaluated here. Prints one JSON line: both
+success rates with 95% Wilson intervals, the episodes only one of them succeeds in, and the exact
+McNemar p-value. (`make bench` gives the same pairing for every KL run it finds.)
 """
 from __future__ import annotations
 
@@ -14,9 +14,8 @@ import json
 from pathlib import Path
 
 from dgmrl_sumo.core.yamlfile import read_yaml
-from dgmrl_sumo.evaluation.evaluate import evaluate_run, read_eval_csv, write_eval_csv
+from dgmrl_sumo.evaluation.evaluate import evaluate_prior, evaluate_run
 from dgmrl_sumo.evaluation.stats import paired_with_baseline, wilson_interval
-from dgmrl_sumo.rollout.episodes import iter_episodes
 
 
 def rate(results) -> dict:
@@ -33,18 +32,10 @@ def main() -> None:
     a = p.parse_args()
     run = Path(a.run)
     scenario = read_yaml(run / "config.yaml")["scenario"]
-    seeds = list(range(a.episodes))
-    ours = {r.seed: r for r in evaluate_run(run, episodes=a.episodes, workers=a.workers, progress=False)[0]}
-    cached = run / "prior_eval.csv"
-    prior = {r.seed: r for r in read_eval_csv(cached)} if cached.is_file() else {}
-    todo = [s for s in seeds if s not in prior]
-    if todo:
-        prior.update({r.seed: r for r in iter_episodes(scenario, {"prior": str(run / "prior.pt")}, todo,
-                                                        workers=a.workers, env_kwargs={"split": "test"})})
-        write_eval_csv(cached, [prior[s] for s in sorted(prior)])
-    mine, base = [ours[s] for s in seeds], [prior[s] for s in seeds]
+    mine = evaluate_run(run, episodes=a.episodes, workers=a.workers, progress=False)[0]
+    base = evaluate_prior(run / "prior.pt", scenario, a.episodes, a.workers, progress=False)
     paired = paired_with_baseline("run", scenario, [mine], base)
-    print(json.dumps({"run": str(run), "scenario": scenario, "episodes": len(seeds), "run_rate": rate(mine),
+    print(json.dumps({"run": str(run), "scenario": scenario, "episodes": a.episodes, "run_rate": rate(mine),
                       "prior_rate": rate(base), "run_only": paired.wins, "prior_only": paired.losses,
                       "mcnemar_p": round(paired.p_value, 4)}))
 

@@ -1,8 +1,10 @@
-"""Fault injection for the campaign tests: kill -9 of one training run in the middle.
+"""Fault injection for the campaign tests: kill -9 of one training run in the middle, or a hang.
 
 The tests put this folder on PYTHONPATH, so every child process (campaign workers, Ray workers)
 imports it at start-up. With DGMRL_TEST_KILL_METHOD set, the first trainer of that method to reach
-DGMRL_TEST_KILL_AT env steps SIGKILLs its own process; the marker file makes it happen once.
+DGMRL_TEST_KILL_AT env steps SIGKILLs its own process; the marker file makes it happen once. With
+DGMRL_TEST_HANG_MARKER set, every trainer writes its pid there at its first env step and then
+sleeps until it is killed.
 """
 import os
 
@@ -23,3 +25,19 @@ if os.environ.get("DGMRL_TEST_KILL_METHOD"):
             os.kill(os.getpid(), signal.SIGKILL)
 
     train.BaseTrainer._maybe_checkpoint = _maybe_checkpoint
+
+if os.environ.get("DGMRL_TEST_HANG_MARKER"):
+    import time
+    from pathlib import Path
+
+    from dgmrl_sumo.training import base as train
+
+    _unhung = train.BaseTrainer._maybe_checkpoint
+
+    def _hang_after_checkpoint(self):
+        _unhung(self)
+        Path(os.environ["DGMRL_TEST_HANG_MARKER"]).write_text(str(os.getpid()))
+        while True:
+            time.sleep(1)
+
+    train.BaseTrainer._maybe_checkpoint = _hang_after_checkpoint

@@ -111,10 +111,10 @@ def _iqm_section(rows: list[dict], overall: dict[str, dict]) -> list[str]:
 def format_markdown(rows: list[dict], episodes: int, paired: list[PairedComparison] | None = None, *,
                     overall: dict[str, dict] | None = None, skipped: list[str] | None = None,
                     versus: list[PairedComparison] | None = None,
-                    vs_prior: list[tuple[PairedComparison, float]] | None = None) -> str:
+                    vs_prior: list[tuple[PairedComparison, float, float]] | None = None) -> str:
     """bench.md: our tables (with reference drivers and not-trained rows), the paired comparisons
     with constant_speed, of DGMRL with EPRL (`versus`) and of each KL run with its prior (`vs_prior`:
-    the comparison and the prior's success rate), IQMs (`overall`: per method over scenarios), the paper's figures and the
+    the comparison, the run's and the prior's success rates over the paired seeds), IQMs (`overall`: per method over scenarios), the paper's figures and the
     runs that could not be evaluated (`skipped`, one line each)."""
     by_key = {(r["method"], r["scenario"]): r for r in rows}
     scenarios = scenario_names()
@@ -163,8 +163,7 @@ def format_markdown(rows: list[dict], episodes: int, paired: list[PairedComparis
                   "p: exact two-sided McNemar test.", "",
                   "| method | scenario | episodes | method's success | prior's success | wins | losses | p |",
                   "|---|---|---|---|---|---|---|---|"]
-        for c, prior_rate in vs_prior:
-            rate = by_key[(c.method, c.scenario)]["success_rate"] if (c.method, c.scenario) in by_key else math.nan
+        for c, rate, prior_rate in vs_prior:
             lines.append(f"| {ROW_LABELS.get(c.method, c.method)} | {c.scenario} | {c.episodes} | {rate:.3f} | "
                          f"{prior_rate:.3f} | {c.wins} | {c.losses} | {c.p_value:.2g} |")
         lines.append("")
@@ -260,7 +259,8 @@ def run_bench(episodes: int = 200, workers: int = 2, roots: list[Path] | None = 
               for method, baseline in HEAD_TO_HEAD for s in scenario_names()
               if (method, s) in groups and (baseline, s) in groups]
     vs_prior = [(paired_runs(m, s, groups[(m, s)], priors),
-                 sum(r.success for seed in priors.values() for r in seed) / sum(map(len, priors.values())))
+                 aggregate(m, s, [groups[(m, s)][seed] for seed in priors])["success_rate"],
+                 aggregate(PRIOR_ROW, s, list(priors.values()))["success_rate"])
                 for (m, s), priors in sorted(own_priors.items()) if priors]
     csv_path, md_path = write_results(rows, out_dir, episodes, paired, overall=overall, skipped=skipped,
                                       versus=versus, vs_prior=vs_prior)

@@ -213,8 +213,7 @@ def write_results(rows: list[dict], out_dir: Path, episodes: int,
     return csv_path, md_path
 
 
-def _skip(path: Path, exc: Exception) -> str:
-    line = f"{display(path)}: {exc}"
+def _skip(line: str) -> str:
     print(f"bench: skipped {line}", file=sys.stderr)
     return line
 
@@ -236,7 +235,7 @@ def run_bench(episodes: int = 200, workers: int = 2, roots: list[Path] | None = 
         try:
             results, _ = evaluate_run(ref.path, episodes=episodes, workers=workers, progress=progress)
         except (UserInputError, WorkerFailed) as exc:  # one broken run must not hide the others
-            skipped.append(_skip(ref.path, exc))
+            skipped.append(_skip(f"{display(ref.path)}: {exc}"))
             continue
         groups.setdefault((ref.method, ref.scenario), {})[ref.seed_name] = results
         prior = ref.path / "prior.pt"
@@ -245,7 +244,8 @@ def run_bench(episodes: int = 200, workers: int = 2, roots: list[Path] | None = 
                 own_priors.setdefault((ref.method, ref.scenario), {})[ref.seed_name] = evaluate_prior(
                     prior, ref.scenario, episodes, workers, progress)
             except (UserInputError, WorkerFailed) as exc:
-                skipped.append(_skip(prior, exc))
+                named = str(exc) if display(prior) in str(exc) else f"{display(prior)}: {exc}"
+                skipped.append(_skip(named))
     per_seed = {key: list(seeds.values()) for key, seeds in sorted(groups.items())}
     rows += [aggregate(m, s, runs) for (m, s), runs in per_seed.items()]
     overall = {}

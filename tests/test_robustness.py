@@ -190,6 +190,37 @@ def test_an_exported_evaluation_serves_its_copy(tmp_path, monkeypatch):
     assert [r.success for r in results] == [True, False, True, False, True]
 
 
+def _torch_checkpoint_run(root, seed):
+    import torch
+
+    run = _fake_checkpoint_run(root, seed)
+    torch.save({"format": 1, "config": {}, "step": seed, "agent": {"actor": {}}}, run / "checkpoints" / "best.pt")
+    return run
+
+
+def test_export_replaces_an_earlier_export_whole(tmp_path, monkeypatch):
+    """Re-exporting into a folder leaves no file of the run exported there before (its last.pt), and
+    a folder that is not a run is refused, not emptied."""
+    import dgmrl_sumo.evaluation.evaluate as evaluate
+
+    monkeypatch.setenv("DGMRL_CACHE", str(tmp_path / "cache"))
+    old, new = _torch_checkpoint_run(tmp_path / "a", 1), _torch_checkpoint_run(tmp_path / "b", 2)
+    shutil.copyfile(old / "checkpoints" / "best.pt", old / "checkpoints" / "last.pt")
+    out = tmp_path / "checkpoints" / "left_turn" / "dgmrl" / "seed0"
+    evaluate.export_evaluated_run(old, out)
+    assert sorted(p.name for p in (out / "checkpoints").iterdir()) == ["best.pt"]
+    (out / "checkpoints" / "last.pt").write_bytes(b"an older run's checkpoint")
+    evaluate.export_evaluated_run(new, out)
+    assert sorted(p.name for p in (out / "checkpoints").iterdir()) == ["best.pt"]
+    assert checkpoint_of_run(out).is_file() and not list(out.parent.glob(".*"))
+    user_folder = tmp_path / "notes"
+    user_folder.mkdir()
+    (user_folder / "todo.txt").write_text("keep me")
+    with pytest.raises(UserInputError, match="not a run folder"):
+        evaluate.export_evaluated_run(new, user_folder)
+    assert (user_folder / "todo.txt").read_text() == "keep me"
+
+
 def test_evaluations_of_another_scenario_definition_are_not_reused(tmp_path):
     from dgmrl_sumo.evaluation.evaluate import EvalKey, read_stored, write_stored
 

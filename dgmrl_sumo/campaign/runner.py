@@ -2,7 +2,6 @@
 from __future__ import annotations
 
 import os
-import shutil
 from pathlib import Path
 
 from dgmrl_sumo.campaign.local import run_local
@@ -75,11 +74,7 @@ def export_campaign(campaign: Campaign, to: Path) -> list[Path]:
             print(f"campaign: {spec.name}: not exported ({status.state})")
             continue
         target = to / spec.scenario / spec.method / spec.run_dir.name
-        tmp = target.with_name(f".{target.name}.export")
-        shutil.rmtree(tmp, ignore_errors=True)
-        export_evaluated_run(spec.run_dir, tmp)
-        shutil.rmtree(target, ignore_errors=True)
-        tmp.rename(target)
+        export_evaluated_run(spec.run_dir, target)
         print(f"campaign: {spec.name}: exported to {display(target)}")
         written.append(target)
     return written

@@ -7,6 +7,7 @@ import hashlib
 import io
 import json
 import math
+import shutil
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -195,10 +196,30 @@ def export_evaluation(run: Path, key: EvalKey, out: Path, store_dir: Path | None
 
 def export_evaluated_run(run: Path, out: Path) -> int:
     """The run in its small committed form (agents.run_files.export_run) with its stored evaluation;
-    the number of test episodes copied."""
+    the number of test episodes copied. An earlier export at `out` is replaced whole, so that no
+    file of another run (an old last.pt beside the new best.pt) stays; it is written beside `out`
+    first, so a failed export leaves `out` as it was."""
     key = run_eval_key(run)[0]  # before the export: exporting in place rewrites the checkpoint
-    export_run(run, out, checkpoint_of_run(run).name)
-    return export_evaluation(run, key, out)
+    if out.exists() and out.resolve() == run.resolve():
+        export_run(run, out, checkpoint_of_run(run).name)
+        return export_evaluation(run, key, out)
+    if out.is_dir() and any(out.iterdir()) and not _is_run_folder(out):
+        raise UserInputError(f"--out: {display(out)} holds files and is not a run folder; not replacing it")
+    stage = out.with_name(f".{out.name}.export")  # a sibling: the shared prior link (../../prior.pt) holds
+    shutil.rmtree(stage, ignore_errors=True)
+    try:
+        export_run(run, stage, checkpoint_of_run(run).name)
+        episodes = export_evaluation(run, key, stage)
+    except BaseException:
+        shutil.rmtree(stage, ignore_errors=True)
+        raise
+    shutil.rmtree(out, ignore_errors=True)
+    stage.rename(out)
+    return episodes
+
+
+def _is_run_folder(folder: Path) -> bool:
+    return (folder / "config.yaml").is_file() and (folder / "checkpoints").is_dir()
 
 
 def main_export(args) -> int:

@@ -4,13 +4,15 @@ scenario: roundabout_easy
 seed: 0
 device: auto
 torch_threads: 1
-total_steps: 15000
+compile: true
+total_steps: 50000
 n_envs: 1
 env:
   density: null
   n_nodes: 10
   radius: 40.0
   tau: 10.0
+  max_steps: null
   speed_bonus: 0.0
 encoder:
   modalities: both
@@ -27,34 +29,59 @@ encoder:
   attention_heads: 4
   lstm_hidden: 64
 sac:
-  lr: 0.0003
+  lr: 5.0e-05
   gamma: 0.99
   tau: 0.005
   batch_size: 32
-  buffer_size: 20000
-  warmup_steps: 1000
+  buffer_size: 200000
+  warmup_steps: 5000
   updates_per_step: 1
   hidden:
   - 256
   - 256
   actor_encoder: detached
-  alpha: 0.5
-  kl_budget: 1.0
+  alpha: 0.002
+  kl_budget: null
+  kl_in_value: true
   use_prior: true
   auto_entropy: true
+  target_entropy: null
+  alpha_lr: 0.0003
+  actor_lr: null
   min_std: 0.01
   grad_clip: null
 prior:
-  members: 3
-  epochs: 4
-  batch_size: 32
+  members: 5
+  epochs: 8
+  batch_size: 64
   lr: 0.0003
-  label_noise: 0.1
-  demo_episodes: 20
+  label_noise: 0.02
+  demo_episodes: 40
+  pushed_episodes: 40
+  push_sigma: 2.0
+  dagger_rounds: 0
+  dagger_episodes: 20
   hidden:
   - 256
   - 256
   min_std: 0.1
+  mean_head: linear
+  seed: 0
+  encoder:
+    modalities: both
+    graph_encoder: gcn
+    fusion: attention
+    cnn_channels:
+    - 16
+    - 64
+    - 128
+    - 256
+    image_dim: 128
+    graph_hidden: 64
+    graph_layers: 2
+    attention_heads: 4
+    lstm_hidden: 64
+    feature_norm: true
 ppo:
   lr: 0.0003
   rollout_steps: 1024
@@ -83,4 +110,4 @@ gail:
   env_reward_coef: 0.0
 log:
   window: 20
-  checkpoint_every: 4000
+  checkpoint_every: 5000

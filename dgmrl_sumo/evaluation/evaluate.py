@@ -200,15 +200,16 @@ def export_evaluated_run(run: Path, out: Path) -> int:
     file of another run (an old last.pt beside the new best.pt) stays; it is written beside `out`
     first, so a failed export leaves `out` as it was."""
     key = run_eval_key(run)[0]  # before the export: exporting in place rewrites the checkpoint
+    checkpoint = checkpoint_of_run(run).name
     if out.exists() and out.resolve() == run.resolve():
-        export_run(run, out, checkpoint_of_run(run).name)
+        export_run(run, out, checkpoint)
         return export_evaluation(run, key, out)
     if out.is_dir() and any(out.iterdir()) and not _is_run_folder(out):
-        raise UserInputError(f"--out: {display(out)} holds files and is not a run folder; not replacing it")
+        raise UserInputError(f"{display(out)}: holds files and is not a run folder; not replacing it")
     stage = out.with_name(f".{out.name}.export")  # a sibling: the shared prior link (../../prior.pt) holds
     shutil.rmtree(stage, ignore_errors=True)
     try:
-        export_run(run, stage, checkpoint_of_run(run).name)
+        export_run(run, stage, checkpoint)
         episodes = export_evaluation(run, key, stage)
     except BaseException:
         shutil.rmtree(stage, ignore_errors=True)

@@ -21,6 +21,7 @@ BACKEND ?= local
 ADDRESS ?=
 STORAGE ?=
 ONLY ?=                # campaign runs matching these patterns only, e.g. ONLY="left_turn/dgmrl/*"
+REPRODUCE ?=           # 1: `make campaign` also trains the runs checkpoints/ holds already
 
 TRAIN_ARGS := --scenario $(SCEN) --algo $(ALGO) --seed $(SEED) --device $(DEVICE) \
 	$(if $(STEPS),--steps $(STEPS)) $(if $(OUT),--out $(OUT)) $(if $(RESUME),--resume) \
@@ -29,6 +30,7 @@ TRAIN_ARGS := --scenario $(SCEN) --algo $(ALGO) --seed $(SEED) --device $(DEVICE
 CAMPAIGN_ARGS := $(CAMPAIGN) $(if $(STORAGE),--storage $(STORAGE)) $(foreach o,$(ONLY),--only $(o))
 # --device only when DEVICE is given: otherwise the campaign file's own device
 CAMPAIGN_RUN_ARGS := $(CAMPAIGN_ARGS) --parallel $(PARALLEL) --backend $(BACKEND) $(if $(ADDRESS),--address $(ADDRESS)) \
+	$(if $(REPRODUCE),--reproduce) \
 	$(if $(filter command line environment,$(origin DEVICE)),--device $(DEVICE))
 # bench and plot read a campaign's runs too when CAMPAIGN is given on the command line
 BENCH_CAMPAIGN := $(if $(filter command line environment,$(origin CAMPAIGN)),--campaign $(CAMPAIGN))

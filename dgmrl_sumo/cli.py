@@ -220,6 +220,8 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--storage", default=None, metavar="DIR", help=storage_help + "; on a cluster, a shared folder")
     c.add_argument("--device", default=None, choices=["auto", "cpu", "cuda"], help="default: the file's")
     c.add_argument("--only", action="append", metavar="PATTERN", help=only_help)
+    c.add_argument("--reproduce", action="store_true",
+                   help="also train the runs done only as a committed export (checkpoints/), into the storage")
     c.set_defaults(func=_lazy("dgmrl_sumo.campaign.runner", "main_run"))
     c = steps.add_parser("status", help="a table of every run; also written as campaign_status.md beside the runs")
     c.add_argument("file", metavar="FILE", help=file_help)

@@ -22,7 +22,7 @@ from test_train_resume import TINY, assert_same_tensors, log_without_wall_time
 from dgmrl_sumo.agents.common import load_checkpoint
 from dgmrl_sumo.campaign.runner import export_campaign, run_campaign
 from dgmrl_sumo.campaign.spec import load_campaign, select_runs
-from dgmrl_sumo.campaign.status import campaign_status
+from dgmrl_sumo.campaign.status import campaign_status, same_settings
 from dgmrl_sumo.campaign.worker import read_state
 from dgmrl_sumo.cli import main
 from dgmrl_sumo.core.config import parse_set
@@ -160,6 +160,40 @@ def test_export_is_small_and_keeps_the_evaluation(reference, tmp_path, monkeypat
     assert outcomes(evaluate.read_eval_csv(reference.runs[0].run_dir / "eval.csv")) == outcomes(results)
 
 
+def test_a_committed_export_counts_as_done_unless_reproducing(reference, tmp_path, monkeypatch, capsys):
+    import dgmrl_sumo.campaign.runner as runner
+
+    committed = tmp_path / "committed"
+    export_campaign(reference, committed)
+    fresh = load_campaign(tiny_campaign(tmp_path / "fresh", committed=str(committed)))
+    statuses = campaign_status(fresh)
+    assert [(s.state, s.committed) for s in statuses] == [
+        ("done", committed / "left_turn" / m / "seed0") for m in ("dgmrl", "ppo")]
+    assert [s.test_success for s in statuses] == [s.test_success for s in campaign_status(reference)]
+    capsys.readouterr()
+    assert run_campaign(fresh) == 0
+    assert "2 of 2 runs done" in capsys.readouterr().out
+    assert not (fresh.storage / "left_turn").exists()  # nothing trained
+    assert export_campaign(fresh, tmp_path / "again") == []  # only the storage's own runs are exported
+
+    started = []
+    monkeypatch.setattr(runner, "run_local", lambda jobs, parallel, report: started.extend(s.name for s, _ in jobs))
+    assert run_campaign(fresh, reproduce=True) == 0
+    assert started == ["left_turn/dgmrl/seed0", "left_turn/ppo/seed0"]
+
+    longer = load_campaign(tiny_campaign(tmp_path / "longer", committed=str(committed), steps=STEPS + 100))
+    assert [s.state for s in campaign_status(longer)] == ["pending", "pending"]  # other settings: another run
+    (committed / "left_turn" / "ppo" / "seed0" / "eval.csv").unlink()
+    assert [s.state for s in campaign_status(fresh)] == ["done", "pending"]  # an export not evaluated in full
+
+
+def test_settings_match_across_machines_and_keys_added_since():
+    wanted = {"seed": 0, "device": "auto", "torch_threads": 2, "compile": True, "sac": {"lr": 5e-5, "alpha_lr": 3e-4}}
+    assert same_settings({"seed": 0, "device": "cpu", "torch_threads": 1, "sac": {"lr": 5e-5}}, wanted)
+    assert not same_settings({"seed": 1, "sac": {"lr": 5e-5}}, wanted)
+    assert not same_settings({"seed": 0, "sac": {"lr": 1e-4}}, wanted)
+
+
 def kill_env(monkeypatch, tmp_path) -> Path:
     """Children of this test kill -9 their DGMRL trainer once, at KILL_AT steps."""
     marker = tmp_path / "killed"
@@ -286,7 +320,7 @@ def test_only_selects_runs_by_name_pattern(tmp_path, capsys):
         select_runs(cpu, ["left_turn/*/*", "left_turn/nope/*"])
     assert main(["campaign", "status", "cpu", "--storage", str(tmp_path), "--only", "*/gail/*"]) == 0
     table = capsys.readouterr().out
-    assert table.count("/gail/seed0 | pending") == 4 and "dgmrl" not in table
+    assert table.count("/gail/seed0 | ") == 4 and "dgmrl" not in table
 
 
 def test_bench_gives_mean_and_std_over_seeds_and_counts_a_run_once(tmp_path):

@@ -20,8 +20,10 @@ def local_threads(parallel: int) -> int:
     return max(1, min(AUTO_THREADS_MAX, len(os.sched_getaffinity(0)) // parallel))
 
 
-def run_campaign(campaign: Campaign, parallel: int = 1, backend: str = "local", address: str | None = None) -> int:
-    """Train and evaluate every run of the campaign that is not done; 0 if all ended well, else 1."""
+def run_campaign(campaign: Campaign, parallel: int = 1, backend: str = "local", address: str | None = None,
+                 reproduce: bool = False) -> int:
+    """Train and evaluate every run of the campaign that is not done (with `reproduce`, also those
+    done only as a committed export, into the storage); 0 if all ended well, else 1."""
     if parallel < 1:
         raise UserInputError(f"--parallel: must be >= 1, got {parallel}")
     if backend not in BACKENDS:
@@ -29,7 +31,7 @@ def run_campaign(campaign: Campaign, parallel: int = 1, backend: str = "local", 
     if address is not None and backend != "ray":
         raise UserInputError("--address: only with --backend ray")
     statuses = campaign_status(campaign)
-    todo = [s.spec for s in statuses if s.state in ("pending", "failed")]
+    todo = [s.spec for s in statuses if s.state in ("pending", "failed") or (reproduce and s.committed)]
     busy = [s for s in statuses if s.state == "running"]
     for s in busy:
         print(f"campaign: {s.spec.name}: already running {s.note}, left alone")
@@ -73,6 +75,9 @@ def export_campaign(campaign: Campaign, to: Path) -> list[Path]:
         if status.state != "done":
             print(f"campaign: {spec.name}: not exported ({status.state})")
             continue
+        if status.committed:
+            print(f"campaign: {spec.name}: not exported (done only as {display(status.committed)})")
+            continue
         target = to / spec.scenario / spec.method / spec.run_dir.name
         export_evaluated_run(spec.run_dir, target)
         print(f"campaign: {spec.name}: exported to {display(target)}")
@@ -82,7 +87,8 @@ def export_campaign(campaign: Campaign, to: Path) -> list[Path]:
 
 def main_run(args) -> int:
     campaign = select_runs(load_campaign(args.file, storage=args.storage, device=args.device), args.only)
-    return run_campaign(campaign, parallel=args.parallel, backend=args.backend, address=args.address)
+    return run_campaign(campaign, parallel=args.parallel, backend=args.backend, address=args.address,
+                        reproduce=args.reproduce)
 
 
 def main_status(args) -> int:

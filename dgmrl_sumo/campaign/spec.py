@@ -1,8 +1,8 @@
 """Campaign files: read, validate and expand into one resolved training config per run.
 
 A campaign file is a mapping with these keys (experiments/campaigns/paper.yaml documents each):
-description, storage, steps, eval_episodes, device, resources {cpus, gpus, memory_gb}, retries,
-set (config overrides for every run), overrides (per method) and grid (a list of
+description, storage, committed, steps, eval_episodes, device, resources {cpus, gpus, memory_gb},
+retries, set (config overrides for every run), overrides (per method) and grid (a list of
 {methods, scenarios, seeds, steps}). Anything else, a wrong type, an unknown method or scenario
 is a UserInputError naming the file and the key, raised before anything runs.
 """
@@ -17,12 +17,12 @@ from typing import Any
 
 from dgmrl_sumo.core.config import available_algos, load_config, merge
 from dgmrl_sumo.core.errors import UserInputError
-from dgmrl_sumo.core.paths import EXPERIMENTS_DIR, PROJECT_ROOT, display, resolve
+from dgmrl_sumo.core.paths import CHECKPOINTS_DIR, EXPERIMENTS_DIR, PROJECT_ROOT, display, resolve
 from dgmrl_sumo.core.yamlfile import read_yaml
 from dgmrl_sumo.scenarios.catalogue import load_catalogue
 
 CAMPAIGNS_DIR = EXPERIMENTS_DIR / "campaigns"
-TOP_KEYS = ("description", "storage", "steps", "eval_episodes", "device", "resources", "retries", "set",
+TOP_KEYS = ("description", "storage", "committed", "steps", "eval_episodes", "device", "resources", "retries", "set",
             "overrides", "grid")
 RESOURCE_KEYS = ("cpus", "gpus", "memory_gb")
 GRID_KEYS = ("methods", "scenarios", "seeds", "steps")
@@ -68,6 +68,7 @@ class Campaign:
     retries: int
     runs: list[RunSpec] = field(default_factory=list)
     description: str = ""
+    committed: Path = CHECKPOINTS_DIR  # exports of finished runs: <committed>/<scenario>/<method>/seed<k>/
 
     @property
     def name(self) -> str:
@@ -179,6 +180,7 @@ def load_campaign(name_or_path: str | Path, storage: str | Path | None = None,
     else:
         root = resolve(check.string(data["storage"], "storage")) if "storage" in data else \
             PROJECT_ROOT / "runs" / "campaigns" / path.stem
+    committed = resolve(check.string(data["committed"], "committed")) if "committed" in data else CHECKPOINTS_DIR
     common = _overrides(check, data.get("set") or {}, "set")
     per_method = data.get("overrides") or {}
     if not isinstance(per_method, dict):
@@ -191,7 +193,7 @@ def load_campaign(name_or_path: str | Path, storage: str | Path | None = None,
     if not isinstance(grid, list) or not grid:
         check.fail("grid", "must be a non-empty list of {methods, scenarios, seeds}")
     campaign = Campaign(path=path, storage=root, eval_episodes=eval_episodes, resources=resources,
-                        retries=retries, description=str(data.get("description", "")))
+                        retries=retries, description=str(data.get("description", "")), committed=committed)
     seen: dict[str, str] = {}
     for i, entry in enumerate(grid):
         where = f"grid[{i}]"

@@ -3,6 +3,11 @@
 States: done (trained to its steps and evaluated), running (a process holds the run's lock),
 failed (the last try's error; the next `campaign run` retries it), pending (anything else: not
 started, interrupted, or trained and waiting for its evaluation).
+
+A run the storage does not hold done also counts as done when the campaign's `committed` folder
+(checkpoints/ by default) holds its export with the same settings and a full evaluation: so a fresh
+clone shows the committed runs done, and `campaign run` does not train them again unless asked
+(`--reproduce`).
 """
 from __future__ import annotations
 
@@ -10,6 +15,8 @@ import csv
 import math
 from dataclasses import dataclass
 from pathlib import Path
+
+import yaml
 
 from dgmrl_sumo.campaign.spec import Campaign, RunSpec
 from dgmrl_sumo.campaign.worker import evaluation, is_locked, is_trained, read_state
@@ -29,6 +36,7 @@ class RunStatus:
     success_20: float | None  # success rate over the last log.window training episodes
     test_success: float | None
     note: str = ""
+    committed: Path | None = None  # the export that makes this run done, when the storage's run is not
 
     @property
     def speed(self) -> float | None:
@@ -45,25 +53,73 @@ def _last_log_row(run_dir: Path) -> dict | None:
     return rows[-1] if rows else None
 
 
-def run_status(spec: RunSpec) -> RunStatus:
+# settings of an invocation, not of what is learned (compile: the same computation, faster)
+MACHINE_KEYS = ("device", "torch_threads", "compile")
+
+
+def same_settings(ran: dict, wanted: dict) -> bool:
+    """Whether a run's config.yaml has the campaign's settings for it. A key it lacks came into the
+    project after it ran, with a default that keeps the behaviour it ran with."""
+    for key, value in wanted.items():
+        if key in MACHINE_KEYS or key not in ran:
+            continue
+        if isinstance(value, dict) and isinstance(ran[key], dict):
+            if not same_settings(ran[key], value):
+                return False
+        elif ran[key] != value:
+            return False
+    return True
+
+
+def _complete_evaluation(run_dir: Path, episodes: int) -> list | None:
+    try:
+        return evaluation(run_dir, episodes)
+    except UserInputError:  # a checkpoint or config.yaml gone missing: not evaluable as it is
+        return None
+
+
+def committed_export(spec: RunSpec, committed: Path) -> tuple[Path, list] | None:
+    """(folder, test episodes) of the run's export under `committed`, if it has the campaign's
+    settings for the run and all its test episodes."""
+    folder = committed / spec.scenario / spec.method / spec.run_dir.name
+    try:
+        ran = yaml.safe_load((folder / "config.yaml").read_text())
+    except (OSError, yaml.YAMLError):
+        return None
+    if not isinstance(ran, dict) or not same_settings(ran, spec.config):
+        return None
+    tested = _complete_evaluation(folder, spec.eval_episodes)
+    return (folder, tested) if tested else None
+
+
+def _success(tested: list) -> float:
+    return sum(r.success for r in tested) / len(tested)
+
+
+def _from_export(spec: RunSpec, folder: Path, tested: list) -> RunStatus:
+    row = _last_log_row(folder)
+    return RunStatus(spec, "done", spec.steps, float(row["wall_s"]) if row else None,
+                     float(row["success_rate_20"]) if row else None, _success(tested),
+                     f"committed: {display(folder)}", committed=folder)
+
+
+def run_status(spec: RunSpec, committed: Path | None = None) -> RunStatus:
+    """Where the run stands in the campaign's storage, or, when it is not done or running there,
+    as an export under `committed` (if that has it)."""
     run_dir, state = spec.run_dir, read_state(spec.run_dir)
     row = _last_log_row(run_dir)
     trained = is_trained(run_dir, spec.steps)
     steps = int(state["trained_steps"]) if trained else int(row["step"]) if row else 0
     wall = float(state["wall_s"]) if trained else float(row["wall_s"]) if row else None
     success_20 = float(row["success_rate_20"]) if row else None
-    tested = None
-    if trained:
-        try:
-            tested = evaluation(run_dir, spec.eval_episodes)
-        except UserInputError:  # a checkpoint or config.yaml gone missing: not evaluable as it is
-            tested = None
-    test_success = sum(r.success for r in tested) / len(tested) if tested else None
-    status = RunStatus(spec, "pending", min(steps, spec.steps), wall, success_20, test_success)
+    tested = _complete_evaluation(run_dir, spec.eval_episodes) if trained else None
+    status = RunStatus(spec, "pending", min(steps, spec.steps), wall, success_20, _success(tested) if tested else None)
     if is_locked(run_dir):
         status.state, status.note = "running", f"on {state.get('host', '?')} (pid {state.get('pid', '?')})"
     elif trained and tested:
         status.state = "done"
+    elif committed is not None and (export := committed_export(spec, committed)):
+        return _from_export(spec, *export)
     elif state.get("state") == "failed":
         status.state, status.note = "failed", str(state.get("error") or "")
     elif trained:
@@ -74,7 +130,7 @@ def run_status(spec: RunSpec) -> RunStatus:
 
 
 def campaign_status(campaign: Campaign) -> list[RunStatus]:
-    return [run_status(spec) for spec in campaign.runs]
+    return [run_status(spec, campaign.committed) for spec in campaign.runs]
 
 
 def _hours(seconds: float) -> str:

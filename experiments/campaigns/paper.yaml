@@ -4,6 +4,7 @@
 # --storage /shared/dgmrl`). Every key below is optional except steps and grid.
 description: the DGMRL paper's protocol (Tables I-III, 5 seeds, 200k steps)
 storage: runs/campaigns/paper   # run folders: <storage>/<scenario>/<method>/seed<k>/ (--storage overrides)
+committed: checkpoints          # exports of finished runs; a matching one counts as done (`campaign run --reproduce` trains it anyway)
 steps: 200000                   # env steps per run (a grid entry may set its own `steps`)
 eval_episodes: 200              # held-out test episodes per run, on its best checkpoint
 device: auto                    # auto: the GPU a run is given, else the CPU (--device overrides)

@@ -192,6 +192,7 @@ def test_settings_match_across_machines_and_keys_added_since():
     assert same_settings({"seed": 0, "device": "cpu", "torch_threads": 1, "sac": {"lr": 5e-5}}, wanted)
     assert not same_settings({"seed": 1, "sac": {"lr": 5e-5}}, wanted)
     assert not same_settings({"seed": 0, "sac": {"lr": 1e-4}}, wanted)
+    assert not same_settings({"seed": 0, "sac": {"lr": 5e-5, "device": "cpu"}}, {**wanted, "sac": {"lr": 5e-5, "device": "cuda"}})
 
 
 def kill_env(monkeypatch, tmp_path) -> Path:
@@ -320,7 +321,8 @@ def test_only_selects_runs_by_name_pattern(tmp_path, capsys):
         select_runs(cpu, ["left_turn/*/*", "left_turn/nope/*"])
     assert main(["campaign", "status", "cpu", "--storage", str(tmp_path), "--only", "*/gail/*"]) == 0
     table = capsys.readouterr().out
-    assert table.count("/gail/seed0 | ") == 4 and "dgmrl" not in table
+    # the four committed GAIL runs (checkpoints/) have cpu.yaml's settings and full evaluations
+    assert table.count("/gail/seed0 | done") == 4 and "dgmrl" not in table
 
 
 def test_bench_gives_mean_and_std_over_seeds_and_counts_a_run_once(tmp_path):

@@ -16,13 +16,12 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
-import yaml
-
 from dgmrl_sumo.campaign.spec import Campaign, RunSpec
 from dgmrl_sumo.campaign.worker import evaluation, is_locked, is_trained, read_state
 from dgmrl_sumo.core.errors import UserInputError
 from dgmrl_sumo.core.files import atomic_write_text
 from dgmrl_sumo.core.paths import display
+from dgmrl_sumo.core.yamlfile import read_yaml
 
 STATUS_FILE = "campaign_status.md"
 
@@ -53,18 +52,22 @@ def _last_log_row(run_dir: Path) -> dict | None:
     return rows[-1] if rows else None
 
 
-# settings of an invocation, not of what is learned (compile: the same computation, faster)
+# top-level settings of an invocation, not of what is learned (compile: the same computation, faster)
 MACHINE_KEYS = ("device", "torch_threads", "compile")
 
 
 def same_settings(ran: dict, wanted: dict) -> bool:
-    """Whether a run's config.yaml has the campaign's settings for it. A key it lacks came into the
-    project after it ran, with a default that keeps the behaviour it ran with."""
+    """Whether a run's config.yaml has the campaign's settings for it, the machine's aside. A key it
+    lacks came into the project after it ran, with a default that keeps the behaviour it ran with."""
+    return _same_values(ran, {k: v for k, v in wanted.items() if k not in MACHINE_KEYS})
+
+
+def _same_values(ran: dict, wanted: dict) -> bool:
     for key, value in wanted.items():
-        if key in MACHINE_KEYS or key not in ran:
+        if key not in ran:
             continue
         if isinstance(value, dict) and isinstance(ran[key], dict):
-            if not same_settings(ran[key], value):
+            if not _same_values(ran[key], value):
                 return False
         elif ran[key] != value:
             return False
@@ -83,8 +86,8 @@ def committed_export(spec: RunSpec, committed: Path) -> tuple[Path, list] | None
     settings for the run and all its test episodes."""
     folder = committed / spec.scenario / spec.method / spec.run_dir.name
     try:
-        ran = yaml.safe_load((folder / "config.yaml").read_text())
-    except (OSError, yaml.YAMLError):
+        ran = read_yaml(folder / "config.yaml")
+    except (UserInputError, OSError):  # no export there, or not a readable one: not this run's
         return None
     if not isinstance(ran, dict) or not same_settings(ran, spec.config):
         return None

@@ -28,6 +28,7 @@ from dgmrl_sumo.cli import main
 from dgmrl_sumo.core.config import parse_set
 from dgmrl_sumo.core.errors import UserInputError
 from dgmrl_sumo.training import artifacts as pipeline
+from dgmrl_sumo.training.resume_point import RESUME_POINT_FILE, read_resume_point
 
 FAULTS = Path(__file__).parent / "faults"
 STEPS, KILL_AT = 300, 150  # last.pt every 100 steps: the kill comes 50 steps after one
@@ -214,9 +215,25 @@ def test_killed_run_resumes_to_the_uninterrupted_result(request, tiny_prior, tmp
     dgmrl, ppo = campaign_status(campaign)
     assert (dgmrl.state, ppo.state) == ("failed", "done") and "SIGKILL" in dgmrl.note
     assert load_checkpoint(campaign.runs[0].run_dir / "checkpoints" / "last.pt")["step"] == 100
+    assert dgmrl.steps == 100  # where it resumes, whatever the log got to after last.pt
     assert run_campaign(campaign, parallel=2) == 0, read_state(campaign.runs[0].run_dir)  # resumes from last.pt
     assert [s.state for s in campaign_status(campaign)] == ["done", "done"]
     assert_same_runs(campaign, request.getfixturevalue("reference"))  # built meanwhile by another worker
+
+
+def test_resume_point_is_last_json_only_when_written_with_last_pt(tmp_path):
+    checkpoints = tmp_path / "checkpoints"
+    checkpoints.mkdir()
+    (checkpoints / "last.pt").write_bytes(b"a checkpoint")
+    (checkpoints / RESUME_POINT_FILE).write_text('{"step": 5000, "wall_s": 812.5}')
+    assert read_resume_point(tmp_path) == (5000, 812.5)
+    os.utime(checkpoints / RESUME_POINT_FILE, (0, 0))  # killed after a newer last.pt, before its last.json
+    assert read_resume_point(tmp_path) is None
+    (checkpoints / RESUME_POINT_FILE).write_text("{not json")
+    assert read_resume_point(tmp_path) is None
+    (checkpoints / "last.pt").unlink()
+    (checkpoints / RESUME_POINT_FILE).write_text('{"step": 5000, "wall_s": 812.5}')
+    assert read_resume_point(tmp_path) is None
 
 
 def test_ray_retries_a_killed_task_which_resumes(request, tiny_prior, tmp_path, monkeypatch):

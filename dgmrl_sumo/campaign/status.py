@@ -22,6 +22,7 @@ from dgmrl_sumo.core.errors import UserInputError
 from dgmrl_sumo.core.files import atomic_write_text
 from dgmrl_sumo.core.paths import display
 from dgmrl_sumo.core.yamlfile import read_yaml
+from dgmrl_sumo.training.resume_point import read_resume_point
 
 STATUS_FILE = "campaign_status.md"
 
@@ -112,8 +113,13 @@ def run_status(spec: RunSpec, committed: Path | None = None) -> RunStatus:
     run_dir, state = spec.run_dir, read_state(spec.run_dir)
     row = _last_log_row(run_dir)
     trained = is_trained(run_dir, spec.steps)
-    steps = int(state["trained_steps"]) if trained else int(row["step"]) if row else 0
-    wall = float(state["wall_s"]) if trained else float(row["wall_s"]) if row else None
+    resume_point = None if trained or is_locked(run_dir) else read_resume_point(run_dir)
+    if trained:
+        steps, wall = int(state["trained_steps"]), float(state["wall_s"])
+    elif resume_point:  # stopped: what a resume keeps, not the log rows it will redo
+        steps, wall = resume_point
+    else:
+        steps, wall = (int(row["step"]), float(row["wall_s"])) if row else (0, None)
     success_20 = float(row["success_rate_20"]) if row else None
     tested = _complete_evaluation(run_dir, spec.eval_episodes) if trained else None
     status = RunStatus(spec, "pending", min(steps, spec.steps), wall, success_20, _success(tested) if tested else None)
@@ -129,6 +135,8 @@ def run_status(spec: RunSpec, committed: Path | None = None) -> RunStatus:
         status.note = "trained; evaluation pending"
     elif (run_dir / "checkpoints" / "last.pt").is_file():
         status.note = "interrupted; resumes from checkpoints/last.pt"
+        if resume_point and row and int(row["step"]) > resume_point[0]:
+            status.note += f" (the log's last {int(row['step']) - resume_point[0]} steps are redone)"
     return status
 
 

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import csv
 import io
+import json
 import random
 import time
 from collections import deque
@@ -37,6 +38,7 @@ from dgmrl_sumo.core.paths import PROJECT_ROOT, display
 from dgmrl_sumo.envs.spec import env_kwargs_of
 from dgmrl_sumo.envs.vector import SumoVectorEnv
 from dgmrl_sumo.observe.graph import FEATURE_MAX_SPEED, SPEED_FEATURE
+from dgmrl_sumo.training.resume_point import RESUME_POINT_FILE
 
 LOG_COLUMNS = ["step", "episode", "return", "success", "success_rate_20", "length", "wall_s", "collision"]
 
@@ -173,9 +175,15 @@ class BaseTrainer:
         return state
 
     def save_checkpoint(self, name: str = "last.pt", include_buffer: bool = True) -> Path:
-        """checkpoints/<name>, atomically; include_buffer=False leaves out what only resuming needs."""
+        """checkpoints/<name>, atomically; include_buffer=False leaves out what only resuming needs.
+        last.pt gets a small last.json beside it (its step and wall time) for `campaign status`,
+        which should not read a replay buffer of hundreds of MB to say where a run resumes."""
         path = self.ckpt_dir / name
-        atomic_torch_save(self._state(full=include_buffer), path)
+        state = self._state(full=include_buffer)
+        atomic_torch_save(state, path)
+        if name == "last.pt":
+            atomic_write_text(self.ckpt_dir / RESUME_POINT_FILE,
+                              json.dumps({"step": state["step"], "wall_s": state["wall_s"]}))
         return path
 
     def _maybe_checkpoint(self) -> None:

@@ -112,18 +112,19 @@ def run_status(spec: RunSpec, committed: Path | None = None) -> RunStatus:
     as an export under `committed` (if that has it)."""
     run_dir, state = spec.run_dir, read_state(spec.run_dir)
     row = _last_log_row(run_dir)
-    trained = is_trained(run_dir, spec.steps)
-    resume_point = None if trained or is_locked(run_dir) else read_resume_point(run_dir)
+    trained, locked = is_trained(run_dir, spec.steps), is_locked(run_dir)
+    logged_steps = int(row["step"]) if row else 0
+    resume_point = None if trained or locked else read_resume_point(run_dir)
     if trained:
         steps, wall = int(state["trained_steps"]), float(state["wall_s"])
     elif resume_point:  # stopped: what a resume keeps, not the log rows it will redo
         steps, wall = resume_point
     else:
-        steps, wall = (int(row["step"]), float(row["wall_s"])) if row else (0, None)
+        steps, wall = logged_steps, float(row["wall_s"]) if row else None
     success_20 = float(row["success_rate_20"]) if row else None
     tested = _complete_evaluation(run_dir, spec.eval_episodes) if trained else None
     status = RunStatus(spec, "pending", min(steps, spec.steps), wall, success_20, _success(tested) if tested else None)
-    if is_locked(run_dir):
+    if locked:
         status.state, status.note = "running", f"on {state.get('host', '?')} (pid {state.get('pid', '?')})"
     elif trained and tested:
         status.state = "done"
@@ -135,8 +136,8 @@ def run_status(spec: RunSpec, committed: Path | None = None) -> RunStatus:
         status.note = "trained; evaluation pending"
     elif (run_dir / "checkpoints" / "last.pt").is_file():
         status.note = "interrupted; resumes from checkpoints/last.pt"
-        if resume_point and row and int(row["step"]) > resume_point[0]:
-            status.note += f" (the log's last {int(row['step']) - resume_point[0]} steps are redone)"
+        if resume_point and logged_steps > resume_point[0]:
+            status.note += f" (the log's last {logged_steps - resume_point[0]} steps are redone)"
     return status
 
 

@@ -12,6 +12,7 @@ OUT ?=
 RESUME ?=
 DEVICE ?= auto
 EPISODES ?= 200
+SHIFT ?= all           # bench-shift: shifts of experiments/shifts.yaml, e.g. SHIFT="denser aggressive"
 SET ?=
 PYTEST_ARGS ?=
 # campaigns: CAMPAIGN is a name in experiments/campaigns/ (cpu, paper) or a yaml file
@@ -34,8 +35,10 @@ CAMPAIGN_RUN_ARGS := $(CAMPAIGN_ARGS) --parallel $(PARALLEL) --backend $(BACKEND
 	$(if $(filter command line environment,$(origin DEVICE)),--device $(DEVICE))
 # bench and plot read a campaign's runs too when CAMPAIGN is given on the command line
 BENCH_CAMPAIGN := $(if $(filter command line environment,$(origin CAMPAIGN)),--campaign $(CAMPAIGN))
+# bench-shift: 100 test episodes per cell unless EPISODES is given
+SHIFT_EPISODES := $(if $(filter command line environment,$(origin EPISODES)),$(EPISODES),100)
 
-.PHONY: install test nets lint train demos prior bench plot perf soak render clean campaign campaign-status campaign-export
+.PHONY: install test test-fast nets lint train demos prior bench bench-shift plot perf soak render clean campaign campaign-status campaign-export gpu-check
 
 install: $(VENV)/.installed
 
@@ -47,8 +50,13 @@ $(VENV)/.installed: pyproject.toml
 	$(PY) -c "import libsumo, torch, gymnasium, dgmrl_sumo; print('installed: torch', torch.__version__)"
 	touch $@
 
+# loadgroup: the tests of one xdist_group (the Ray clusters) run one after another, on one worker
 test: install
-	$(PY) -m pytest -n 2 $(PYTEST_ARGS)
+	$(PY) -m pytest -n 2 --dist loadgroup $(PYTEST_ARGS)
+
+# the edit loop: the tests not marked slow (none starts SUMO, trains or runs the CLI in a subprocess)
+test-fast: install
+	$(PY) -m pytest -n 2 -m "not slow" $(PYTEST_ARGS)
 
 nets: install
 	$(PY) -m dgmrl_sumo nets
@@ -68,6 +76,9 @@ prior: install
 bench: install
 	$(PY) -m dgmrl_sumo bench --episodes $(EPISODES) $(BENCH_CAMPAIGN)
 
+bench-shift: install
+	$(PY) -m dgmrl_sumo bench $(foreach s,$(SHIFT),--shift $(s)) --episodes $(SHIFT_EPISODES) $(BENCH_CAMPAIGN)
+
 plot: install
 	$(PY) -m dgmrl_sumo plot $(BENCH_CAMPAIGN)
 
@@ -85,6 +96,10 @@ perf: install
 
 soak: install
 	$(PY) -m dgmrl_sumo soak
+
+# not after `install`: a GPU machine may reach no package registry. .venv's python if there, else python3
+gpu-check:
+	$(if $(wildcard $(PY)),$(PY),$(PYTHON)) -m dgmrl_sumo gpu-check $(if $(OUT),--out $(OUT))
 
 render: install
 	$(PY) -m dgmrl_sumo render --scenario $(SCEN) --policy expert --out results/$(SCEN)_expert.gif

@@ -136,7 +136,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "needs pygame)")
     p.add_argument("--out", default=None, metavar="NPZ", help="default: data/<scenario>/demos_expert.npz")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
-    p.set_defaults(func=_lazy("dgmrl_sumo.training.artifacts", "main_demos"))
+    p.set_defaults(func=_lazy("dgmrl_sumo.training.prior_pipeline", "main_demos"))
 
     p = command("prior", "fit the imitative expert prior (K-member ensemble) on demonstrations")
     p.add_argument("--scenario", default="left_turn", help=scenario_help)
@@ -149,7 +149,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--export", action="store_true",
                    help="also copy it to checkpoints/<scenario>/prior.pt, the committed default prior")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
-    p.set_defaults(func=_lazy("dgmrl_sumo.training.artifacts", "main_prior"))
+    p.set_defaults(func=_lazy("dgmrl_sumo.training.prior_pipeline", "main_prior"))
 
     p = command("train", "train a method on a scenario")
     p.add_argument("--scenario", default=None, help=f"{scenario_help} (default: the method's, left_turn)")
@@ -167,8 +167,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_lazy("dgmrl_sumo.training.launch", "main_train"))
 
-    p = command("evaluate", "evaluate a run's best checkpoint on held-out test traffic")
-    p.add_argument("--run", required=True, metavar="DIR", help="a training run folder")
+    p = command("evaluate", "evaluate a run's best checkpoint (or a prior) on held-out test or validation traffic")
+    p.add_argument("--run", metavar="DIR", help="a training run folder")
+    p.add_argument("--prior", metavar="FILE", help="a prior.pt driving alone instead of a run (needs --scenario)")
+    p.add_argument("--split", choices=("test", "val"), default="test",
+                   help="held-out traffic: test (reporting) or val (choosing between variants)")
     p.add_argument("--episodes", type=_count(1), default=200, help="test episodes")
     p.add_argument("--workers", type=_count(1), default=2, help="worker processes")
     p.add_argument("--seed", type=_count(0), default=0, help="first episode seed (episode i uses seed + i)")
@@ -189,12 +192,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--episodes", type=_count(1), default=200, help="test episodes per run and driver")
     p.add_argument("--workers", type=_count(1), default=2, help="worker processes")
     p.add_argument("--runs", action="append", metavar="DIR",
-                   help="folders to search, repeatable (default: runs/ and checkpoints/)")
+                   help="folders to search, repeatable (default: runs/ and checkpoints/; with --shift, checkpoints/)")
     p.add_argument("--campaign", action="append", metavar="FILE", help=campaign_help)
     p.add_argument("--out", default=None, metavar="DIR", help="where bench.csv and bench.md go (default: results/)")
     p.add_argument("--no-reference", action="store_true", help="skip the reference rows (expert, constant_speed, each scenario's committed prior)")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
-    p.set_defaults(func=_lazy("dgmrl_sumo.report.bench", "main_bench"))
+    p.add_argument("--shift", action="append", metavar="NAME",
+                   help="the shift table instead: the runs under this distribution shift of --shifts (all: every "
+                        "one), each cell paired with the run in distribution; repeatable; writes shift.{csv,md,png}")
+    p.add_argument("--shifts", default=None, metavar="YAML",
+                   help="the distribution shifts --shift names (default: experiments/shifts.yaml)")
+    success_table, shift_table = _lazy("dgmrl_sumo.report.bench", "main_bench"), _lazy("dgmrl_sumo.report.shift", "main_shift")
+    p.set_defaults(func=lambda args: (shift_table if args.shift else success_table)(args))
 
     p = command("plot", "training curves (success rate over the last 20 episodes)")
     p.add_argument("--runs", action="append", metavar="DIR",
@@ -266,7 +275,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--device", default="cpu", choices=["auto", "cpu", "cuda"], help="where the networks run")
     p.add_argument("--batch-size", type=_count(1), default=32, help="update batch size")
     p.add_argument("--threads", type=_count(1), default=2, help="torch threads")
+    p.add_argument("--prior-members", type=_count(1), default=5, help="members of the expert prior (K)")
+    p.add_argument("--calls", type=_count(1), default=10, help="timed calls per window")
+    p.add_argument("--repeats", type=_count(1), default=3, help="windows; the best one counts")
     p.set_defaults(func=_lazy("dgmrl_sumo.perf.roofline", "main_roofline"))
+
+    p = command("gpu-check", "the CUDA path end to end: CUDA tests, bench-train, roofline, a training and its resume (JSON)")
+    p.add_argument("--out", default=None, metavar="JSON", help="the report (default: results/gpu_check.json)")
+    p.add_argument("--device", default="cuda", choices=["cuda", "cpu"],
+                   help="cpu: the same steps on the CPU (a check of the check)")
+    p.add_argument("--quick", action="store_true", help="tiny networks and few steps")
+    p.add_argument("--budget", type=_count(60), default=450, help="seconds for all steps; one past them fails")
+    p.set_defaults(func=_lazy("dgmrl_sumo.perf.gpu_check", "main_gpu_check"))
 
     p = command("soak", "thousands of short episodes, one env and a vector env with workers killed (JSON)")
     p.add_argument("--scenario", default="roundabout_medium", help=scenario_help)

@@ -7,7 +7,7 @@ seed: 0
 device: auto              # auto takes CUDA when present
 torch_threads: auto       # learner threads; auto = usable CPUs (max 4). Use 1 when several jobs share a small machine
 compile: false            # sac_kl training: torch.compile the graph encoder; the same updates (float tolerance), ~20% less time
-                          # per DGMRL update on CPU after ~30-80 s of compiling (BENCHMARKS.md); needs a C++ compiler
+                          # per DGMRL update on CPU after ~30-80 s of compiling (docs/benchmarks.md); needs a C++ compiler
 total_steps: 200000       # the paper's 200k environment steps
 n_envs: 1                 # environment worker processes stepping while the learner updates
 env:
@@ -16,6 +16,7 @@ env:
   radius: 40.0
   tau: 10.0
   max_steps: null         # training episodes' step cap; null: the scenario's (evaluation always uses the scenario's)
+  action_repeat: 1        # 0.1 s simulation steps per decision (the action is held); frames stay 0.1 s apart
   speed_bonus: 0.0        # reward shaping used by the EPRL code's baselines only (per step, x speed/10)
 encoder:
   modalities: both        # both | image | graph | kinematic
@@ -27,13 +28,17 @@ encoder:
   graph_layers: 2
   attention_heads: 4
   lstm_hidden: 64
+  feature_norm: true      # LayerNorm on the image feature and each node embedding before fusion
 sac:
   lr: 5.0e-5              # the paper's learning rate
   gamma: 0.99
   tau: 0.005
   batch_size: 32
   buffer_size: 200000
-  warmup_steps: 5000      # random actions before learning (EPRL)
+  warmup_steps: 5000      # simulation steps of warm-up actions before learning (EPRL)
+  warmup_policy: random   # random: uniform actions (EPRL) | prior: samples of the expert prior (IBRL-style)
+  pretrain_updates: 0     # at the warm-up's end, updates in which the actor only imitates the prior (KL) and the
+                          # critics learn as usual: RL starts from the prior's behaviour, not a random actor
   updates_per_step: 1      # gradient updates per environment step
   hidden: [256, 256]
   actor_encoder: detached  # detached: the actor reads the critic's encoder features; shared: and its KL term trains
@@ -50,14 +55,14 @@ sac:
   grad_clip: null
 prior:                    # the expert prior: one per scenario, shared by every KL method and seed
   members: 5              # K ensemble members (paper eqs. 11-12)
-  epochs: 8               # per round: closed-loop driving, not held-out NLL, decides (see BENCHMARKS.md)
+  epochs: 8               # per round: closed-loop driving, not held-out NLL, decides (see docs/notebook/2026-12-15-expert-prior.md)
   batch_size: 64
   lr: 3.0e-4
   label_noise: 0.02       # EPRL: N(0, 0.1 m/s) on the speed label, clipped to the action box
   demo_episodes: 40       # successful expert episodes on training traffic (exactly this many)
   pushed_episodes: 40     # DART: expert episodes pushed off its speed now and then (recovery states)
   push_sigma: 2.0         # m/s, std of a push's speed offset (a push lasts 1 s, one per ~3 s)
-  dagger_rounds: 0        # DAgger: the prior drives, SUMO's driver labels what it visits, refit (off: see BENCHMARKS.md)
+  dagger_rounds: 0        # DAgger: the prior drives, SUMO's driver labels what it visits, refit (off: see docs/notebook/2026-12-15-expert-prior.md)
   dagger_episodes: 20     # episodes the prior drives per round (they measure it, and choose the best round)
   hidden: [256, 256]
   min_std: 0.1            # EPRL: softplus std + 0.1 per member
@@ -96,6 +101,11 @@ gail:                     # GAIL: PPO on a discriminator's reward (family ppo, e
   demo_episodes: 40       # expert episodes (the same data/<scenario>/demos_expert.npz as the prior)
   reward: neg_log_one_minus_d  # -log(1 - D) >= 0 (default) | log_d: log D <= 0
   env_reward_coef: 0.0    # weight of the env's +1/-1 reward added to the GAIL reward (0: pure GAIL)
+select:                   # which checkpoint is best.pt
+  rule: train_window      # train_window: the paper's (best mean training return over log.window episodes)
+                          # validation: deterministic episodes on the scenario's val seeds (never test)
+  every: 5000             # validation: simulation steps between evaluations (plus one at the start and the end)
+  episodes: 50            # validation: episodes per evaluation (val reset seeds 0 .. episodes-1)
 log:
   window: 20              # success rate over the last N episodes, as the paper's curves
   checkpoint_every: 5000  # env steps between last.pt writes

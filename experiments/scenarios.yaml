@@ -11,7 +11,8 @@
 #   max_steps      step cap (0.1 s steps); the episode is truncated there
 #   seeds          SUMO traffic seeds [lo, hi) (hi excluded): training draws from train at random;
 #                  test episode i (reset seed i) uses test seed lo + i mod (hi - lo), so 200 test
-#                  episodes see 200 distinct held-out traffic seeds; the two ranges must not overlap
+#                  episodes see 200 distinct held-out traffic seeds; val (optional) is drawn the same way
+#                  and chooses checkpoints (select.rule validation); no two ranges may overlap
 scenarios:
   left_turn:
     description: "Unsignalised T-intersection: turn left from the main road across oncoming traffic"
@@ -29,7 +30,7 @@ scenarios:
       warmup_s: [20.0, 40.0]
     goal: {edge: north_out, pos: 30.0}
     max_steps: 400
-    seeds: {train: [0, 1000], test: [1000, 1200]}
+    seeds: {train: [0, 1000], val: [2000, 2200], test: [1000, 1200]}
   roundabout_easy:
     description: "Roundabout, enter from the south and take the first exit (east), low traffic"
     net: networks/roundabout.net.xml
@@ -46,7 +47,7 @@ scenarios:
       warmup_s: [30.0, 60.0]
     goal: {edge: east_out, pos: 30.0}
     max_steps: 600
-    seeds: {train: [0, 1000], test: [1000, 1200]}
+    seeds: {train: [0, 1000], val: [2000, 2200], test: [1000, 1200]}
   roundabout_medium:
     description: "Roundabout, enter from the south and take the second exit (north), medium traffic"
     net: networks/roundabout.net.xml
@@ -63,7 +64,7 @@ scenarios:
       warmup_s: [30.0, 60.0]
     goal: {edge: north_out, pos: 30.0}
     max_steps: 600
-    seeds: {train: [0, 1000], test: [1000, 1200]}
+    seeds: {train: [0, 1000], val: [2000, 2200], test: [1000, 1200]}
   roundabout_hard:
     description: "Roundabout, enter from the south and take the third exit (west), high traffic"
     net: networks/roundabout.net.xml
@@ -80,4 +81,4 @@ scenarios:
       warmup_s: [30.0, 60.0]
     goal: {edge: west_out, pos: 30.0}
     max_steps: 600
-    seeds: {train: [0, 1000], test: [1000, 1200]}
+    seeds: {train: [0, 1000], val: [2000, 2200], test: [1000, 1200]}

@@ -31,6 +31,7 @@ def test_executed_controls_match_the_env_mapping():
     np.testing.assert_allclose(executed_controls(a).numpy(), [[1, 0], [-0.3, 1], [0.1, -1], [-1, 0]], rtol=1e-6)
 
 
+@pytest.mark.slow  # trains the discriminator for seconds
 def test_discriminator_separates_expert_from_random_actions():
     rng = np.random.default_rng(0)
     obs, expert_a, _ = scenes(512, rng)

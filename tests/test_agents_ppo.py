@@ -10,8 +10,8 @@ from conftest import obs_space
 from conftest import random_obs as shared_random_obs
 
 from dgmrl_sumo.agents.common import load_checkpoint
-from dgmrl_sumo.agents.ppo import PPOAgent, PPOConfig, load_ppo_agent
-from dgmrl_sumo.buffers.rollout import RolloutBuffer, compute_gae
+from dgmrl_sumo.agents.ppo import PPOAgent, PPOConfig
+from dgmrl_sumo.buffers.ppo_rollout import RolloutBuffer, compute_gae
 from dgmrl_sumo.core.config import load_config, merge
 from dgmrl_sumo.models import EncoderConfig
 
@@ -110,7 +110,7 @@ def test_actions_box_sampling_and_save_load_round_trip():
     np.testing.assert_allclose(single, agent.act(obs, deterministic=True)[0], atol=1e-6)
     agent.update(obs, raw, logp, rng.normal(size=64), v, rng)
     sd = copy.deepcopy(agent.state_dict())
-    again = load_ppo_agent({"agent": sd})
+    again = PPOAgent.from_state_dict(sd).eval()
     np.testing.assert_array_equal(again.act(obs, deterministic=True), agent.act(obs, deterministic=True))
     # the sampling generator is part of the state: both draw the same actions next
     np.testing.assert_array_equal(again.sample(obs)[0], agent.sample(obs)[0])

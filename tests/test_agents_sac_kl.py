@@ -231,9 +231,10 @@ def test_target_is_polyak_average_and_benchmark_runs():
     assert not any(p.requires_grad for p in agent.encoder_target.parameters())
 
     from dgmrl_sumo.perf.update import benchmark_updates
-    r = benchmark_updates(tiny_enc(modalities="image"), SPACE, batch_size=4, n_updates=2,
-                          prior_k=2, repeats=1, cfg=SACKLConfig(hidden=(8,)))
-    assert r["updates_per_s"] > 0 and r["prior_cached"]
+    tiny = {k: list(v) if isinstance(v, tuple) else v for k, v in TINY.items()}
+    r = benchmark_updates("eprl", {"encoder": tiny, "sac": {"hidden": [8]}, "prior": {"hidden": [8], "encoder": tiny}},
+                          SPACE, batch_size=4, n_updates=2, prior_members=2, repeats=1)
+    assert r["updates_per_s"] > 0 and r["prior_cached"] and r["prior_members"] == 2
 
 
 def test_squashed_log_prob_matches_torch():
@@ -250,6 +251,7 @@ def test_squashed_log_prob_matches_torch():
                                rtol=1e-4, atol=1e-3)
 
 
+@pytest.mark.slow  # compiles for seconds
 @pytest.mark.skipif(shutil.which("g++") is None and shutil.which("c++") is None,
                     reason="torch.compile on the CPU needs a C++ compiler")
 def test_compiled_graph_encoder_learns_the_same_as_eager():

@@ -47,6 +47,7 @@ def test_eval_csv_round_trip(tmp_path):
     assert all(math.isnan(b.time_to_goal_s) == math.isnan(r.time_to_goal_s) for b, r in zip(back, results))
 
 
+@pytest.mark.slow
 def test_evaluation_is_deterministic_whatever_the_workers():
     seeds = list(range(4))
 

@@ -27,7 +27,7 @@ from dgmrl_sumo.campaign.worker import read_state
 from dgmrl_sumo.cli import main
 from dgmrl_sumo.core.config import parse_set
 from dgmrl_sumo.core.errors import UserInputError
-from dgmrl_sumo.training import artifacts as pipeline
+from dgmrl_sumo.training import prior_pipeline as pipeline
 from dgmrl_sumo.training.resume_point import RESUME_POINT_FILE, read_resume_point
 
 FAULTS = Path(__file__).parent / "faults"
@@ -119,6 +119,7 @@ def assert_same_runs(campaign, reference):
         assert (run.run_dir / "eval.csv").read_text() == (ref.run_dir / "eval.csv").read_text(), run.name
 
 
+@pytest.mark.slow
 def test_campaign_runs_to_the_end_then_does_nothing(reference, capsys):
     statuses = campaign_status(reference)
     assert [(s.spec.name, s.state, s.steps) for s in statuses] == [
@@ -139,6 +140,7 @@ def test_campaign_runs_to_the_end_then_does_nothing(reference, capsys):
     assert "2 of 2 runs done" in text and "| left_turn/ppo/seed0 | done | 300 / 300 |" in text
 
 
+@pytest.mark.slow
 def test_export_is_small_and_keeps_the_evaluation(reference, tmp_path, monkeypatch):
     import dgmrl_sumo.evaluation.evaluate as evaluate
 
@@ -148,7 +150,7 @@ def test_export_is_small_and_keeps_the_evaluation(reference, tmp_path, monkeypat
     assert {p.name for p in dgmrl.iterdir()} >= {"config.yaml", "training_log.csv", "prior.pt", "eval.csv"}
     [ck_file] = (dgmrl / "checkpoints").iterdir()
     ck = load_checkpoint(ck_file)
-    assert "buffer" not in ck and all(not ck["agent"][k]["state"] for k in ("critic_opt", "actor_opt"))
+    assert "buffer" not in ck and ck["agent"]["acting_only"] and not {"critic_opt", "actor_opt"} & set(ck["agent"])
 
     def no_episodes(*args, **kwargs):
         raise AssertionError("the exported evaluation was not reused")
@@ -161,6 +163,7 @@ def test_export_is_small_and_keeps_the_evaluation(reference, tmp_path, monkeypat
     assert outcomes(evaluate.read_eval_csv(reference.runs[0].run_dir / "eval.csv")) == outcomes(results)
 
 
+@pytest.mark.slow
 def test_a_committed_export_counts_as_done_unless_reproducing(reference, tmp_path, monkeypatch, capsys):
     import dgmrl_sumo.campaign.runner as runner
 
@@ -206,6 +209,7 @@ def kill_env(monkeypatch, tmp_path) -> Path:
     return marker
 
 
+@pytest.mark.slow
 def test_killed_run_resumes_to_the_uninterrupted_result(request, tiny_prior, tmp_path, monkeypatch, capsys):
     marker = kill_env(monkeypatch, tmp_path)
     campaign = prepared(tmp_path, tiny_prior)
@@ -236,12 +240,13 @@ def test_resume_point_is_last_json_only_when_written_with_last_pt(tmp_path):
     assert read_resume_point(tmp_path) is None
 
 
+@pytest.mark.slow
 def test_ray_retries_a_killed_task_which_resumes(request, tiny_prior, tmp_path, monkeypatch):
     ray = pytest.importorskip("ray")
     marker = kill_env(monkeypatch, tmp_path)
     campaign = prepared(tmp_path, tiny_prior)
     monkeypatch.setenv("RAY_memory_monitor_refresh_ms", "0")  # only our kill: no Ray OOM kills on a busy machine
-    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    ray.init(address="local", num_cpus=2, include_dashboard=False, log_to_driver=False)
     try:
         assert run_campaign(campaign, backend="ray") == 0, [read_state(r.run_dir) for r in campaign.runs]
     finally:
@@ -269,6 +274,7 @@ def _wait_for(condition, seconds: float) -> bool:
     return condition()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGKILL], ids=["SIGTERM", "SIGKILL"])
 def test_stopping_the_campaign_stops_its_workers(tmp_path, sig):
     """A campaign stopped by SIGTERM or SIGKILL leaves no worker training on, unwatched."""
@@ -376,6 +382,7 @@ def test_bench_and_plot_read_a_campaigns_runs_first(tmp_path):
     assert given_roots([str(tmp_path / "mine")], [str(path)]) == [tmp_path / "runs", tmp_path / "mine"]
 
 
+@pytest.mark.slow
 def test_only_the_ray_backend_imports_ray():
     import subprocess
     import sys

@@ -24,14 +24,16 @@ def test_catalogue_loads_with_its_files():
     assert list(catalogue) == SCENARIOS
     for sc in catalogue.values():
         assert sc.net.is_file() and sc.goal_edge in sc.ego.route
-        tr, te = sc.seeds["train"], sc.seeds["test"]
-        assert tr[1] <= te[0] or te[1] <= tr[0]  # held-out test traffic
+        ranges = [sc.seeds[s] for s in ("train", "val", "test")]
+        for i, (lo_a, hi_a) in enumerate(ranges):  # held-out validation and test traffic
+            assert all(hi_a <= lo_b or hi_b <= lo_a for lo_b, hi_b in ranges[i + 1:])
     assert catalogue["left_turn"].max_steps == 400 and catalogue["roundabout_hard"].max_steps == 600
     easy, med, hard = (catalogue[f"roundabout_{d}"] for d in ("easy", "medium", "hard"))
     assert len(easy.ego.route) < len(med.ego.route) < len(hard.ego.route)  # first, second, third exit
     assert (easy.density, med.density, hard.density) == ("low", "medium", "high")
 
 
+@pytest.mark.slow
 def test_scenarios_command_lists_the_four():
     proc = run_cli("scenarios")
     assert proc.returncode == 0, proc.stderr
@@ -59,9 +61,13 @@ def _write_catalogue(tmp_path, mutate):
     (lambda e: e["ego"].update(route=["west_in", "no_such_edge", "north_out"]), "no_such_edge"),
     (lambda e: e["ego"].update(route=["west_in", "east_in", "north_out"]), "not connected"),
     (lambda e: e["goal"].update(edge="east_out"), "not on the ego's route"),
-    (lambda e: e["seeds"].update(test=[10, 30]), "overlap"),
+    (lambda e: e["seeds"].update(test=[10, 30]), "train .* and test .* overlap"),
+    (lambda e: e["seeds"].update(val=[1100, 1300]), "val .* and test .* overlap"),
+    (lambda e: e["seeds"].update(val=[900, 1001]), "train .* and val .* overlap"),
+    (lambda e: e["seeds"].update(holdout=[5000, 5100]), "seeds: must be"),
     (lambda e: e.update(net="networks/missing.net.xml"), "no such file"),
 ])
+@pytest.mark.slow
 def test_bad_catalogue_entries_are_named(tmp_path, mutate, reason):
     path = _write_catalogue(tmp_path, mutate)
     with pytest.raises(UserInputError, match=reason):
@@ -110,6 +116,7 @@ def test_torch_threads_auto_resolves_to_a_count(monkeypatch):
     (["frobnicate"], "invalid choice"),
     (["evaluate", "--run", "/nonexistent/run"], "/nonexistent/run"),
 ])
+@pytest.mark.slow
 def test_bad_options_give_one_line_and_exit_2(args, needle):
     proc = run_cli(*args)
     assert proc.returncode == 2, proc.stdout + proc.stderr
@@ -118,6 +125,7 @@ def test_bad_options_give_one_line_and_exit_2(args, needle):
     assert "Traceback" not in proc.stderr
 
 
+@pytest.mark.slow
 def test_make_nets_output_loads(tmp_path):
     from sumo_probe import probe_load_in_subprocess
 
@@ -137,6 +145,7 @@ def test_make_nets_output_loads(tmp_path):
         assert probe_load_in_subprocess(net, [routes]) is None
 
 
+@pytest.mark.slow
 def test_failed_netconvert_leaves_the_old_net(tmp_path):
     from dgmrl_sumo.scenarios.netconvert import netconvert
 

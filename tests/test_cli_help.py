@@ -61,6 +61,7 @@ def test_known_names_are_offered_in_the_help():
     assert "human" in demos and "expert" in demos
 
 
+@pytest.mark.slow
 def test_version_names_package_torch_and_sumo():
     proc = subprocess.run([sys.executable, "-m", "dgmrl_sumo", "--version"], capture_output=True, text=True,
                           cwd=PROJECT_ROOT, timeout=60)
@@ -73,10 +74,11 @@ def test_version_names_package_torch_and_sumo():
 
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("script", sorted((Path(__file__).resolve().parents[1] / "experiments" / "scripts").glob("*.py")),
                          ids=lambda p: p.name)
 def test_experiment_scripts_start(script):
-    """The scripts behind BENCHMARKS' figures still import what they use and show their help."""
+    """The scripts behind the figures of docs/ still import what they use and show their help."""
     done = subprocess.run([sys.executable, str(script), "--help"], capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr[-800:]
     assert "usage" in done.stdout.lower()

@@ -16,6 +16,8 @@ from dgmrl_sumo.envs import env_id
 from dgmrl_sumo.envs.driving_env import DrivingEnv
 from dgmrl_sumo.envs.spec import action_to_controls, controls_to_action
 
+pytestmark = pytest.mark.slow  # most tests reset SUMO episodes (make test-fast leaves it out)
+
 RED = (255, 0, 0)
 KEYS = ("bev", "node_features", "adjacency", "node_mask")
 

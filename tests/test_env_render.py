@@ -7,6 +7,8 @@ from PIL import Image
 from dgmrl_sumo.core.errors import UserInputError
 from dgmrl_sumo.report.render import render_episode
 
+pytestmark = pytest.mark.slow  # renders SUMO episodes (make test-fast leaves it out)
+
 
 def test_render_episode_writes_an_animated_gif(tmp_path):
     out = tmp_path / "sub" / "episode.gif"

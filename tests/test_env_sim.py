@@ -16,6 +16,8 @@ from dgmrl_sumo.observe import RoadLayer
 from dgmrl_sumo.scenarios.netconvert import netconvert
 from dgmrl_sumo.sim.session import EGO_ID, EGO_ROUTE_ID, EGO_TYPE_ID, STEP_LENGTH_S
 
+pytestmark = pytest.mark.slow  # every test drives SUMO (make test-fast leaves it out)
+
 RED, WHITE, GRAY = (255, 0, 0), (255, 255, 255), (128, 128, 128)
 STOP = np.array([-1.0, 0.0], np.float32)
 FULL = np.array([1.0, 0.0], np.float32)

@@ -11,6 +11,8 @@ from dgmrl_sumo.envs.spec import MAX_SPEED
 from dgmrl_sumo.rollout.record import PolicyBehaviour, record_demos, record_labelled
 from dgmrl_sumo.scenarios.catalogue import load_catalogue
 
+pytestmark = pytest.mark.slow  # records SUMO episodes (make test-fast leaves it out)
+
 # Two vehicles parked side by side across both lanes of the left turn's approach, 40 m ahead of the
 # ego's entry: the expert must brake to a standstill behind them (it cannot pass).
 BOTH_LANES_BLOCKED = """<routes>

@@ -1,11 +1,16 @@
 """Tests of the neural-network modules: encoders, STC-DGNN, fusion, heads, config."""
 
 import itertools
+from pathlib import Path
 
+import numpy as np
 import pytest
 import torch
 import yaml
+from reference_nets import reference_bev_cnn, reference_stc_dgnn, use_reference
 
+from dgmrl_sumo.agents.common import load_checkpoint
+from dgmrl_sumo.agents.sac_kl import SACKL
 from dgmrl_sumo.core.errors import UserInputError
 from dgmrl_sumo.models import (
     STCDGNN,
@@ -19,6 +24,7 @@ from dgmrl_sumo.models import (
     mlp,
     normalized_adjacency,
 )
+from dgmrl_sumo.perf.update import random_obs
 
 T, N, F = 7, 10, 8
 ATOL = 1e-5
@@ -334,7 +340,7 @@ def test_evolving_weight_matches_torch_gru():
 
 
 def test_evolving_weight_gradients_match_torch_gru():
-    """The hand-written backward of the weight recurrence equals autograd through GRUCell."""
+    """Gradients through the one GRU call equal autograd through a GRU cell per snapshot."""
     torch.manual_seed(1)
     ew = EvolvingWeight(6, 5).double()
     h = torch.randn(2, T, 4, 6, dtype=torch.float64, requires_grad=True)
@@ -359,6 +365,83 @@ def test_evolving_weight_gradients_match_torch_gru():
     for name, p in ew.named_parameters():
         torch.testing.assert_close(got[name], p.grad, msg=name)
     torch.testing.assert_close(got_h, h.grad)
+
+
+def test_stc_dgnn_equals_the_step_loop():
+    """The fused, time-major STC-DGNN against eqs. 3-4 step by step (tests/reference_nets.py):
+    embeddings, evolved weights and every parameter's gradient (float32; the float64 check of the
+    GRU call alone is above)."""
+    torch.manual_seed(2)
+    net = STCDGNN(F, 64)
+    obs = make_obs(batch=4, n_real=(6, 4, 1, 10))
+    x, adj, mask = obs["node_features"], obs["adjacency"], obs["node_mask"]
+    upstream = torch.randn(4, N, 64)
+    tol = {"rtol": 1e-4, "atol": 1e-5}
+
+    def run(forward):
+        net.zero_grad()
+        h, weights = forward(x, adj, mask, return_weights=True)
+        (h * upstream).sum().backward()
+        return h.detach(), [w.detach() for w in weights], {n: p.grad.clone() for n, p in net.named_parameters()}
+
+    h, weights, grads = run(net)
+    h_ref, weights_ref, grads_ref = run(lambda *a, **kw: reference_stc_dgnn(net, *a, **kw))
+    torch.testing.assert_close(h, h_ref, **tol)
+    for w, w_ref in zip(weights, weights_ref, strict=True):
+        torch.testing.assert_close(w, w_ref, **tol)
+    for name, g in grads.items():
+        assert g.abs().sum() > 0, name
+        torch.testing.assert_close(g, grads_ref[name], msg=name, **tol)
+
+
+def test_bev_cnn_runs_channels_last_and_equals_the_nchw_reference():
+    """The BEV is cast once, straight into the convolutions' channels-last layout; outputs and
+    gradients equal the CNN on the plain NCHW float image."""
+    enc = encoder_for(("image", "stc_dgnn", "attention")).train()
+    bev = make_obs()["bev"]
+    seen = []
+    hook = enc.cnn.convs[0].register_forward_pre_hook(
+        lambda _, args: seen.append(args[0].is_contiguous(memory_format=torch.channels_last)))
+    upstream = torch.randn(3, 128)
+
+    def run(forward):
+        enc.zero_grad()
+        out = forward(bev)
+        (out * upstream).sum().backward()
+        return out.detach(), {n: p.grad.clone() for n, p in enc.cnn.named_parameters()}
+
+    out, grads = run(enc.cnn)
+    hook.remove()
+    out_ref, grads_ref = run(lambda b: reference_bev_cnn(enc.cnn, b))
+    assert seen == [True]
+    torch.testing.assert_close(out, out_ref, rtol=1e-4, atol=1e-5)
+    for name, g in grads.items():
+        torch.testing.assert_close(g, grads_ref[name], rtol=1e-4, atol=1e-5, msg=name)
+
+
+CHECKPOINT = Path(__file__).resolve().parents[1] / "checkpoints/left_turn/dgmrl/seed0/checkpoints/best.pt"
+
+
+@pytest.mark.skipif(not CHECKPOINT.is_file(), reason="the committed DGMRL checkpoint is not in this checkout")
+def test_committed_dgmrl_checkpoint_acts_as_with_the_step_loop():
+    """A checkpoint trained before the fused GRU loads unchanged (strict state dict) and gives the
+    same features and actions as the reference forwards."""
+    agent = SACKL.from_state_dict(load_checkpoint(CHECKPOINT)["agent"])  # acting only: no prior needed
+    assert agent.encoder_cfg.graph_encoder == "stc_dgnn" and agent.encoder_cfg.modalities == "both"
+    obs = random_obs(agent.spec, 8, np.random.default_rng(0))
+    tensors = {k: torch.from_numpy(v) for k, v in obs.items()}
+    graph_in = (tensors["node_features"], tensors["adjacency"], tensors["node_mask"])
+    with torch.no_grad():
+        torch.testing.assert_close(agent.encoder.graph(*graph_in), reference_stc_dgnn(agent.encoder.graph, *graph_in),
+                                   rtol=1e-4, atol=1e-5)
+        feat = agent.encoder(tensors)
+        actions = agent.act(obs, deterministic=True)
+        use_reference(agent.encoder)
+        feat_ref = agent.encoder(tensors)
+        actions_ref = agent.act(obs, deterministic=True)
+    torch.testing.assert_close(feat, feat_ref, rtol=1e-4, atol=1e-5)
+    np.testing.assert_allclose(actions, actions_ref, rtol=0, atol=1e-5)
+    assert np.abs(actions).max() > 1e-3  # not a vacuous comparison of zeros
 
 
 def test_summary_is_masked_attention_pooling():

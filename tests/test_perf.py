@@ -14,6 +14,7 @@ def test_roofline_reports_flops_rates_and_the_sgemm_beside_them():
         assert all(v > 0 for v in out[part].values())
 
 
+@pytest.mark.slow
 def test_bench_train_times_from_the_end_of_the_first_update(monkeypatch):
     """The first update is left out of both rates (with `compile: true` it compiles for seconds).
     bench-train reads a fake clock here: the first update takes 3 s of it, every reading 1 ms."""

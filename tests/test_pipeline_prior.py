@@ -6,7 +6,7 @@ from test_train_resume import TINY
 from dgmrl_sumo.buffers.demos import load_demos
 from dgmrl_sumo.core.config import load_config, parse_set
 from dgmrl_sumo.core.errors import UserInputError
-from dgmrl_sumo.training import artifacts as pipeline
+from dgmrl_sumo.training import prior_pipeline as pipeline
 
 
 def tiny_config(algo="dgmrl", **extra):
@@ -20,6 +20,7 @@ def data_dirs(tmp_path, monkeypatch):
     return tmp_path
 
 
+@pytest.mark.slow
 def test_dagger_rounds_grow_the_data_and_choose_on_training_traffic(data_dirs, monkeypatch):
     config = tiny_config()
     prior, path, metrics = pipeline.ensure_prior(config, progress=False)
@@ -78,6 +79,7 @@ def test_bad_ensemble_settings_fail_before_any_work(data_dirs):
     assert not (data_dirs / "data").exists()
 
 
+@pytest.mark.slow
 def test_other_observation_settings_record_their_own_demonstrations(data_dirs):
     """A prior of other observation settings learns from demonstrations observed with them, kept
     apart from the default ones (which stay where a fresh clone's committed prior expects them)."""

@@ -50,6 +50,7 @@ def broken_run(root, kind="garbage", seed=0):
     return run
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("kind", sorted(BROKEN))
 def test_evaluate_with_two_workers_refuses_a_broken_checkpoint_at_once(tmp_path, kind):
     run = broken_run(tmp_path / "runs", kind)
@@ -61,6 +62,7 @@ def test_evaluate_with_two_workers_refuses_a_broken_checkpoint_at_once(tmp_path,
     assert "weights_only" not in line and len(line) < 300  # not torch's page of advice
 
 
+@pytest.mark.slow
 def test_a_worker_that_cannot_start_fails_the_call(tmp_path):
     """The parent's check is bypassed here: the workers themselves meet the broken file."""
     run = broken_run(tmp_path / "runs")
@@ -99,6 +101,7 @@ def _episodes(seeds, success=lambda s: s % 2 == 0):
                           ret=1.0, length=50, time_to_goal_s=5.0 if success(s) else float("nan")) for s in seeds]
 
 
+@pytest.mark.slow
 def test_bench_reports_a_broken_run_in_one_line_and_goes_on(tmp_path):
     from dgmrl_sumo.evaluation.evaluate import run_eval_key, write_stored
 
@@ -194,7 +197,8 @@ def _torch_checkpoint_run(root, seed):
     import torch
 
     run = _fake_checkpoint_run(root, seed)
-    torch.save({"format": 1, "config": {}, "step": seed, "agent": {"actor": {}}}, run / "checkpoints" / "best.pt")
+    agent = {"nets": {"actor.0.weight": torch.zeros(1), "critic.0.weight": torch.zeros(1)}}
+    torch.save({"format": 1, "config": {"family": "ppo"}, "step": seed, "agent": agent}, run / "checkpoints" / "best.pt")
     return run
 
 
@@ -266,6 +270,7 @@ def blocker(tmp_path):
     (["demos", "--episodes", 1, "--out", "{blocker}/demos.npz"], "--out"),
     (["export", "--run", COMMITTED, "--out", "{blocker}/slim"], "--out"),
 ])
+@pytest.mark.slow
 def test_an_unwritable_output_is_one_line_before_any_work(tmp_path, blocker, args, shown):
     args = [str(a).format(blocker=blocker, tmp=tmp_path) for a in args]
     proc = run_cli(*args)
@@ -280,6 +285,7 @@ def test_an_unwritable_output_is_one_line_before_any_work(tmp_path, blocker, arg
     ("eprl", "sac.tau=5", "sac: need 0 < tau <= 1"),
     ("ppo", "ppo.epochs=0", "ppo.epochs: must be an integer >= 1"),
 ])
+@pytest.mark.slow
 def test_a_bad_agent_setting_is_one_line_before_the_run_folder_exists(tmp_path, algo, setting, shown):
     proc = run_cli("train", "--algo", algo, "--steps", 10, "--out", tmp_path / "run", "--set", setting)
     assert proc.returncode == 2 and shown in one_line(proc)
@@ -332,7 +338,7 @@ CLI_ERRORS = [
     (["evaluate", "--run", "{tmp}"], "no checkpoints/best.pt or last.pt"),
     (["evaluate", "--run", "{committed}", "--episodes", "0"], "argument --episodes: must be >= 1"),
     (["evaluate", "--run", "{committed}", "--scenario", "mars"], "scenario: unknown value 'mars'"),
-    (["evaluate"], "the following arguments are required: --run"),
+    (["evaluate"], "give --run DIR or --prior FILE"),
     (["export", "--run", "/no/such", "--out", "{tmp}/e"], "no checkpoints/best.pt or last.pt"),
     (["export", "--run", "{bad_config}", "--out", "{tmp}/e"], "config.yaml: line 2"),
     (["bench", "--runs", "/no/such"], "--runs /no/such: no such folder"),
@@ -366,6 +372,7 @@ CLI_ERRORS = [
 ]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("args, needle", CLI_ERRORS, ids=[" ".join(a[:3]) for a, _ in CLI_ERRORS])
 def test_every_cli_error_path_is_one_line_and_exit_2(paths, args, needle):
     proc = run_cli(*[a.format(**paths) for a in args])

@@ -11,6 +11,8 @@ from stable_baselines3.common.env_checker import check_env
 from dgmrl_sumo.envs import env_id
 from dgmrl_sumo.scenarios.catalogue import scenario_names
 
+pytestmark = pytest.mark.slow  # SB3 on the SUMO env (make test-fast leaves it out)
+
 
 @pytest.mark.parametrize("scenario", scenario_names())
 def test_sb3_check_env_passes_on_every_scenario(scenario):
@@ -35,4 +37,16 @@ def test_sb3_ppo_multi_input_policy_trains(tmp_path):
     obs, _ = env.reset(seed=0)
     action, _ = PPO.load(tmp_path / "ppo", device="cpu").predict(obs, deterministic=True)
     assert action.shape == (2,) and np.all(np.abs(action) <= 1.0)
+    env.close()
+
+
+def test_the_speed_bonus_wraps_the_registered_env_for_sb3():
+    """What the trainers' env workers apply (env.speed_bonus) is a plain gymnasium wrapper."""
+    from dgmrl_sumo.envs.wrappers import SpeedBonus
+
+    env = SpeedBonus(gym.make(env_id("left_turn"), max_steps=5), bonus=0.01)
+    check_env(env, warn=False)
+    env.reset(seed=0)
+    _, reward, _, _, info = env.step(np.ones(2, np.float32))
+    assert reward > info["task_reward"] == 0.0
     env.close()

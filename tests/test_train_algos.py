@@ -10,11 +10,14 @@ from conftest import TINY as TINY_BASE
 from dgmrl_sumo.agents.common import load_checkpoint
 from dgmrl_sumo.core.config import available_algos
 from dgmrl_sumo.drivers.learned import load_policy
+from dgmrl_sumo.envs.driving_env import DrivingEnv
 from dgmrl_sumo.perf.update import random_obs
-from dgmrl_sumo.training import artifacts as pipeline
+from dgmrl_sumo.rollout.episodes import run_episode
+from dgmrl_sumo.training import prior_pipeline as pipeline
 from dgmrl_sumo.training.base import LOG_COLUMNS
-from dgmrl_sumo.training.launch import config_from_args
-from dgmrl_sumo.training.off_policy import Trainer
+from dgmrl_sumo.training.launch import config_from_args, make_trainer
+
+pytestmark = pytest.mark.slow  # every test trains on SUMO (make test-fast leaves it out)
 
 ALGOS = ["dgmrl", "eprl", "sac_lstm", "ppo", "gail", "dgmrl_gcn", "dgmrl_gcn_gru", "dgmrl_concat"]
 STEPS = 200
@@ -44,11 +47,8 @@ def train_args(algo, out, steps, resume=False, extra=()):
 
 def run_trainer(algo, out, steps, resume=False):
     """What main_train does, keeping the trainer (and its agent) for inspection."""
-    from dgmrl_sumo.training.on_policy import PPOTrainer
-
     config, run_dir = config_from_args(train_args(algo, out, steps, resume))
-    cls = PPOTrainer if config["family"] == "ppo" else Trainer
-    trainer = cls(config, run_dir, resume=resume, progress=False)
+    trainer = make_trainer(config, run_dir, resume=resume, progress=False)
     return trainer, trainer.run()
 
 
@@ -106,18 +106,42 @@ def test_evaluate_a_trained_run_twice_gives_the_same_eval_csv(tmp_data, tmp_path
     assert len(text.splitlines()) == 4 and all(lo <= r.traffic_seed < hi for r in first)
 
 
-def test_exported_run_acts_like_the_original(tmp_data, tmp_path):
+def drive_test_episodes(policy, seeds) -> list[tuple[dict, np.ndarray]]:
+    """(result row, actions) of each test episode `policy` drives, in this process."""
+    env = DrivingEnv("left_turn", split="test", **policy.env_kwargs)
+    episodes = []
+    for seed in seeds:
+        actions = []
+        result = run_episode(env, policy, seed, on_step=lambda obs, action, info, actions=actions: actions.append(action))
+        episodes.append((result.row(), np.array(actions)))
+    return episodes
+
+
+@pytest.mark.parametrize("algo,left_out", [("dgmrl", ("encoder_target.", "q1.", "q2.", "v.", "v_target.")),
+                                           ("ppo", ("critic.",))])
+def test_exported_run_acts_like_the_original(algo, left_out, tmp_data, tmp_path):
+    """The export holds only the acting networks (no target encoder, critics or optimisers) and
+    drives the same test episodes as the run's checkpoint, action for action."""
     from dgmrl_sumo.agents.run_files import checkpoint_of_run, export_run
 
     run = tmp_path / "run"
-    run_trainer("dgmrl", run, STEPS)
+    run_trainer(algo, run, STEPS)
     slim = export_run(run, tmp_path / "slim", checkpoint_of_run(run).name)
-    original, exported = load_policy(run=run), load_policy(run=slim)
-    obs = random_obs(original.agent.spec, 3, np.random.default_rng(0))
-    assert np.array_equal(original.act(obs), exported.act(obs))
     source = checkpoint_of_run(run)  # best.pt, or last.pt while no best exists yet
-    assert (slim / "checkpoints" / source.name).stat().st_size < source.stat().st_size
-    assert (slim / "config.yaml").is_file() and (slim / "prior.pt").is_file()
+    exported = load_checkpoint(slim / "checkpoints" / source.name)["agent"]
+    assert exported["acting_only"] and not [k for k in exported["nets"] if k.startswith(left_out)]
+    assert not {"opt", "critic_opt", "actor_opt", "alpha_opt"} & set(exported)
+    assert (slim / "checkpoints" / source.name).stat().st_size < 0.6 * source.stat().st_size
+    assert (slim / "config.yaml").is_file() and (slim / "prior.pt").is_file() == (algo == "dgmrl")
+    original, exported_policy = load_policy(run=run), load_policy(run=slim)
+    obs = random_obs(original.agent.spec, 3, np.random.default_rng(0))
+    assert np.array_equal(original.act(obs), exported_policy.act(obs))
+    first, again = drive_test_episodes(original, [0, 1]), drive_test_episodes(exported_policy, [0, 1])
+    for (row, actions), (row_again, actions_again) in zip(first, again):
+        np.testing.assert_equal(row_again, row)
+        np.testing.assert_array_equal(actions_again, actions)
+    with pytest.raises(RuntimeError, match="acting"):
+        exported_policy.agent.update(*([None] * (1 if algo == "dgmrl" else 6)))
 
 
 def test_exported_runs_of_a_scenario_share_its_prior(tmp_data, tmp_path):

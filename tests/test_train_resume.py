@@ -12,8 +12,10 @@ import torch
 from conftest import TINY as TINY_BASE
 
 from dgmrl_sumo.agents.common import load_checkpoint
-from dgmrl_sumo.training import artifacts as pipeline
+from dgmrl_sumo.training import prior_pipeline as pipeline
 from dgmrl_sumo.training.launch import main_train
+
+pytestmark = pytest.mark.slow  # trains on SUMO (make test-fast leaves it out)
 
 TINY = TINY_BASE + ["env.max_steps=90", "sac.warmup_steps=60"]
 N = {"dgmrl": 240, "ppo": 400}
@@ -87,6 +89,7 @@ def test_best_checkpoint_is_the_latest_of_equal_windows():
 
     trainer = BaseTrainer.__new__(BaseTrainer)
     trainer.config, trainer.best_score, trainer.step = {"n_envs": 1}, -float("inf"), 0
+    trainer.validator = None  # select.rule train_window
     trainer.recent = deque(maxlen=3)
     trainer.log = type("Log", (), {"rows": []})()
     saved = []

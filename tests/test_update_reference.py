@@ -1,11 +1,14 @@
 """One SAC-KL update against a plain reference of the same losses (eqs. 13-19), written out with
-separate backward passes and plain Adam, so that any speed-up of SACKL.update keeps its maths."""
+separate backward passes and plain Adam, so that any speed-up of SACKL.update keeps its maths. The
+reference's encoders run the plain STC-DGNN step loop and NCHW CNN (tests/reference_nets.py), so
+the fast encoder paths are checked here too."""
 import copy
 
 import numpy as np
 import pytest
 import torch
 from conftest import obs_space, random_obs
+from reference_nets import use_reference
 from torch import nn
 
 from dgmrl_sumo.agents.prior import ExpertPrior, PriorConfig
@@ -70,6 +73,8 @@ def test_one_update_equals_the_reference(kl_in_value, actor_encoder):
     p_mean, p_std = prior.distribution(batch.obs)
     batch.extras = {PRIOR_MEAN: p_mean, PRIOR_STD: p_std}
     reference = {k: copy.deepcopy(m) for k, m in agent.nets.items()}
+    use_reference(reference["encoder"])
+    use_reference(reference["encoder_target"])
     before = {k: copy.deepcopy(m) for k, m in agent.nets.items()}
 
     torch.manual_seed(7)

@@ -247,6 +247,7 @@ SUMO_ALSO_REJECTS = [
 ]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", SUMO_ALSO_REJECTS)
 def test_sumo_rejects_them_too(name, good_net, empty_routes):
     path = BAD / name
@@ -258,6 +259,7 @@ def test_sumo_rejects_them_too(name, good_net, empty_routes):
     assert "\n" not in reason
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["segfault_deleted_connection.net.xml", "segfault_via_removed.net.xml"])
 def test_nets_that_crash_sumo_are_caught(name, empty_routes, capsys):
     """SUMO 1.28 segfaults on these hand-edited nets: validation must stop them first."""
@@ -345,6 +347,7 @@ def test_route_without_matching_name_tries_every_net(good_net, good_routes, tmp_
     assert (rc, err) == (0, ""), err
 
 
+@pytest.mark.slow
 def test_good_files_load_in_sumo(good_net, good_routes):
     assert sumo_probe.probe_load_in_subprocess(good_net, [good_routes], timeout=60) is None
 
@@ -358,6 +361,7 @@ NETGENERATE_VARIANTS = {
 }
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("variant", sorted(NETGENERATE_VARIANTS))
 def test_generated_net_variants_are_accepted(variant, tmp_path, empty_routes):
     net = tmp_path / f"{variant}.net.xml"
@@ -504,11 +508,13 @@ def test_yaml_is_checked_as_a_catalogue(tmp_path, capsys):
 # -- probe ------------------------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_probe_reports_sumo_error(empty_routes):
     reason = sumo_probe.probe_load_in_subprocess(BAD / "connection_unknown_edge.net.xml", [empty_routes], timeout=60)
     assert reason == "Error: Unknown from-edge 'AX' in connection."
 
 
+@pytest.mark.slow
 def test_probe_reports_crash_and_timeout(good_net, monkeypatch):
     monkeypatch.setattr(sumo_probe, "_PROBE_CODE", "import os, signal; os.kill(os.getpid(), signal.SIGSEGV)")
     assert sumo_probe.probe_load_in_subprocess(good_net) == "SUMO crashed (signal 11, SIGSEGV)"
@@ -521,6 +527,7 @@ def test_probe_reports_crash_and_timeout(good_net, monkeypatch):
 needs_cli = pytest.mark.skipif(not (ROOT / "dgmrl_sumo" / "__main__.py").exists(), reason="no CLI yet")
 
 
+@pytest.mark.slow
 @needs_cli
 @pytest.mark.parametrize("name", ["truncated.net.xml", "billion_laughs.net.xml", "binary.net.xml"])
 def test_cli_bad_file(name):
@@ -532,6 +539,7 @@ def test_cli_bad_file(name):
     assert lines[0].startswith(f"{display(path)}: ") or lines[0].startswith(f"{path}: ")
 
 
+@pytest.mark.slow
 @needs_cli
 def test_cli_good_files(good_net, good_routes):
     proc = subprocess.run([sys.executable, "-m", "dgmrl_sumo", "validate", str(good_net), str(good_routes)],
@@ -554,6 +562,7 @@ def _shipped_pairs():
     return pairs or [pytest.param(None, None, marks=pytest.mark.skip(reason="no shipped route files yet"))]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("net", SHIPPED_NETS or [pytest.param(None, marks=pytest.mark.skip(reason="no shipped networks yet"))],
                          ids=lambda p: getattr(p, "name", "none"))
 def test_shipped_network_validates_and_loads(net, empty_routes):
@@ -562,6 +571,7 @@ def test_shipped_network_validates_and_loads(net, empty_routes):
     assert sumo_probe.probe_load_in_subprocess(net, [empty_routes], timeout=60) is None
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("net, route", _shipped_pairs())
 def test_shipped_routes_validate_and_load(net, route):
     V.validate_routes(route, V.validate_net(net), net)

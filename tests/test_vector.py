@@ -10,6 +10,8 @@ import pytest
 from dgmrl_sumo.envs.driving_env import DrivingEnv
 from dgmrl_sumo.envs.vector import SumoVectorEnv
 
+pytestmark = pytest.mark.slow  # SUMO env workers (make test-fast leaves it out)
+
 KEYS = ("bev", "node_features", "adjacency", "node_mask")
 SCENARIO = "roundabout_easy"
 ACTION = np.array([0.2, 0.0], np.float32)

@@ -122,3 +122,20 @@ def make_adam(params: Iterable[torch.nn.Parameter], lr: float) -> torch.optim.Ad
         return torch.optim.Adam(params, lr=lr, fused=True)
     except (RuntimeError, TypeError, ValueError):  # e.g. a device without a fused kernel
         return torch.optim.Adam(params, lr=lr, foreach=True)
+
+
+def only_modules(nets_state: Mapping[str, Any], modules: Iterable[str]) -> dict[str, Any]:
+    """The entries of a ModuleDict's state_dict that belong to `modules` (its top-level names)."""
+    keep = set(modules)
+    return {k: v for k, v in nets_state.items() if k.split(".", 1)[0] in keep}
+
+
+def load_modules(nets: nn.ModuleDict, nets_state: Mapping[str, Any], modules: Iterable[str]) -> None:
+    """Load a state of `modules` only (an acting-only export) into `nets`; the other modules keep
+    their initial weights. A state that lacks one of `modules` or holds a module `nets` has not is an error."""
+    missing, unexpected = nets.load_state_dict(dict(nets_state), strict=False)
+    keep = set(modules)
+    lacking = [k for k in missing if k.split(".", 1)[0] in keep]
+    if lacking or unexpected:
+        raise UserInputError(f"checkpoint: the acting networks do not match (missing {lacking[:3]}, "
+                             f"unexpected {list(unexpected)[:3]})")

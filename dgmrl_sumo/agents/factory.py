@@ -1,32 +1,81 @@
-"""Agents from configs and checkpoints: the one place that knows which class a method's config builds."""
+"""The method families, registered once: which agent class a config builds, with which settings
+block, whether it learns off-policy and whether it reads the expert prior.
+
+A method is a file experiments/<method>.yaml whose `family:` names an entry of FAMILIES; the
+trainer of each family is registered beside it in training.launch.TRAINERS (trainers sit in a
+higher layer). Everything else asks this module: build_agent, obs_keys_of, load_agent.
+"""
 from __future__ import annotations
 
-from pathlib import Path
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
 
 import torch
 
-from dgmrl_sumo.agents.common import plain_to_spec
-from dgmrl_sumo.agents.ppo import load_ppo_agent
-from dgmrl_sumo.agents.prior import ExpertPrior
+from dgmrl_sumo.agents.ppo import PPOAgent, PPOConfig
 from dgmrl_sumo.agents.sac_kl import SACKL, SACKLConfig
+from dgmrl_sumo.core.config_section import ConfigSection
 from dgmrl_sumo.core.errors import UserInputError
-from dgmrl_sumo.core.paths import display
-from dgmrl_sumo.envs.spec import OBS_KEYS
+from dgmrl_sumo.envs.spec import ACTION_DIM, OBS_KEYS
 from dgmrl_sumo.models import EncoderConfig
 
 
-def build_agent(config: dict, obs_space, prior, device: str):
-    """The SACKL agent of a config (DGMRL, EPRL, SAC-LSTM and the ablations differ only here)."""
+@dataclass(frozen=True)
+class Family:
+    """One training family: its agent class, its settings block (``settings.SECTION``), how a
+    config builds the agent (``build(config, obs_space, prior, device)``) and whether a config of it
+    uses the expert prior. ``off_policy``: a replay buffer, filled by `warmup_steps` of warm-up
+    actions before the first update."""
+
+    agent_class: type
+    settings: type[ConfigSection]
+    build: Callable[[dict, Any, Any, Any], Any]
+    uses_prior: Callable[[dict], bool]
+    off_policy: bool
+
+    def settings_of(self, config: dict) -> ConfigSection:
+        """The config's settings block of this family, checked (the run's seed filled in)."""
+        return self.settings.from_dict(config[self.settings.SECTION], seed=int(config["seed"]))
+
+
+def _build_sac_kl(config: dict, obs_space, prior, device):
     cfg = SACKLConfig.from_dict(config["sac"], seed=int(config["seed"]))
-    return SACKL(obs_space, 2, EncoderConfig.from_dict(config["encoder"]), cfg,
+    return SACKL(obs_space, ACTION_DIM, EncoderConfig.from_dict(config["encoder"]), cfg,
                  prior=prior if cfg.use_prior else None, device=device)
+
+
+def _build_ppo(config: dict, obs_space, prior, device):
+    return PPOAgent(obs_space, ACTION_DIM, EncoderConfig.from_dict(config["encoder"]),
+                    PPOConfig.from_dict(config["ppo"], seed=int(config["seed"])), device)
+
+
+FAMILIES: dict[str, Family] = {
+    # DGMRL, EPRL, SAC-LSTM and the ablations: SAC with a KL to the expert prior (or entropy)
+    "sac_kl": Family(SACKL, SACKLConfig, _build_sac_kl, lambda c: bool(c["sac"]["use_prior"]), off_policy=True),
+    # PPO, and GAIL (its discriminator: training.on_policy, when gail.enabled)
+    "ppo": Family(PPOAgent, PPOConfig, _build_ppo, lambda c: False, off_policy=False),
+}
+
+
+def family_of(config: dict) -> Family:
+    """The family of a resolved config (its `family:`)."""
+    name = config.get("family")
+    if name not in FAMILIES:
+        raise UserInputError(f"family: unknown value {name!r} (choose from {', '.join(FAMILIES)})")
+    return FAMILIES[name]
+
+
+def build_agent(config: dict, obs_space, prior, device: str | torch.device):
+    """The untrained agent of a config (`prior`: the fitted expert prior when the family uses one)."""
+    return family_of(config).build(config, obs_space, prior, device)
 
 
 def obs_keys_of(config: dict) -> tuple[str, ...]:
     """The observation keys a run of this config reads: its encoder's, its prior's (KL methods) and
     the ego speed for the speed bonus; the env builds only these."""
     keys = set(EncoderConfig.from_dict(config["encoder"]).obs_keys)
-    if config["family"] == "sac_kl" and config["sac"]["use_prior"]:
+    if family_of(config).uses_prior(config):
         prior = config["prior"]
         keys |= set(EncoderConfig.from_dict(prior["encoder"]).obs_keys)
         keys |= {"node_features"} if prior.get("mean_head") == "residual" else set()
@@ -35,18 +84,8 @@ def obs_keys_of(config: dict) -> tuple[str, ...]:
     return tuple(k for k in OBS_KEYS if k in keys)
 
 
-def load_agent(ck: dict, run_dir: Path, device: str | torch.device = "cpu"):
-    """The agent a training checkpoint describes, with its weights, in eval mode."""
-    config = ck["config"]
-    if config.get("family") == "ppo":
-        return load_ppo_agent(ck, device)
-    prior_obj = None
-    if config["sac"]["use_prior"]:
-        prior_file = run_dir / "prior.pt"
-        if not prior_file.is_file():
-            raise UserInputError(f"{display(prior_file)}: the run's expert prior is missing")
-        prior_obj = ExpertPrior.load(prior_file, device=device)
-    agent = build_agent(config, plain_to_spec(ck["agent"]["obs_spec"]), prior_obj, device)
-    agent.load_state_dict(ck["agent"])
-    agent.eval()
-    return agent
+def load_agent(ck: dict, device: str | torch.device = "cpu"):
+    """The agent of a training checkpoint (last.pt, best.pt or a slim export), for acting only: in
+    eval mode, without optimisers, critics or the expert prior (acting reads none of them)."""
+    agent_class = family_of(ck["config"]).agent_class
+    return agent_class.from_state_dict(ck["agent"], device=device).eval()

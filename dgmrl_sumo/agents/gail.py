@@ -46,7 +46,7 @@ class GAILConfig(ConfigSection):
 
     SECTION = "gail"
 
-    enabled: bool = True
+    enabled: bool = False
     disc_lr: float = 3e-4
     disc_epochs: int = 2
     minibatch_size: int = 64
@@ -94,7 +94,7 @@ class GAILDiscriminator:
 
     Args:
         obs_space: gymnasium Dict space (or ``{key: (shape, dtype)}``) of one observation.
-        act_dim: action size (2).
+        act_dim: action size (envs.spec.ACTION_DIM).
         encoder_cfg: its scene encoder.
         cfg: :class:`GAILConfig`.
         expert: ``{obs key: (N, ...), "actions": (N, act_dim)}`` (e.g. from load_demos), or None

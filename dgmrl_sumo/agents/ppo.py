@@ -6,7 +6,7 @@ with a state-independent log-std (a parameter, initialised at `init_log_std`) an
 samples are NOT squashed: the raw sample is what the log-prob and the ratio use, the env executes
 it clipped to [-1, 1]. Deterministic actions are the clipped mean.
 
-Per update, on a rollout of T steps x n envs (advantages from `dgmrl_sumo.buffers.rollout.compute_gae`):
+Per update, on a rollout of T steps x n envs (advantages from `dgmrl_sumo.buffers.ppo_rollout.compute_gae`):
 
     ratio   = exp(log pi(a|s) - log pi_old(a|s))
     policy  = mean(max(-A ratio, -A clip(ratio, 1 - clip, 1 + clip)))   (A normalised per minibatch)
@@ -28,9 +28,11 @@ from torch import nn
 
 from dgmrl_sumo.agents.common import (
     graph_dims,
+    load_modules,
     make_adam,
     obs_spec,
     obs_to_tensors,
+    only_modules,
     spec_to_plain,
 )
 from dgmrl_sumo.agents.distributions import gaussian_entropy, gaussian_log_prob
@@ -41,6 +43,7 @@ from dgmrl_sumo.models import EncoderConfig, build_encoder
 from dgmrl_sumo.models.heads import mlp
 
 FORMAT = "dgmrl_sumo.ppo/1"
+ACTING_NETS = ("encoder", "actor", "log_std")  # what act() reads (PPOAgent.nets names): not the critic
 
 
 @dataclass
@@ -82,7 +85,7 @@ class PPOAgent:
 
     Args:
         obs_space: gymnasium Dict space (or ``{key: (shape, dtype)}``) of one observation.
-        act_dim: action size (2).
+        act_dim: action size (envs.spec.ACTION_DIM).
         encoder_cfg: the scene encoder (the paper's PPO: modalities image, the BEV CNN).
         cfg: :class:`PPOConfig`.
         device: "cpu", "cuda" or "auto".
@@ -118,6 +121,7 @@ class PPOAgent:
         self.obs_keys = tuple(encoder.obs_keys)
         self.generator = torch.Generator().manual_seed(self.cfg.seed + 11)  # action sampling
         self.n_updates = 0
+        self.acting_only = False  # loaded from an acting_state: update() is refused
 
     # ------------------------------------------------------------------ networks
     def _forward(self, obs_t: Mapping[str, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
@@ -162,6 +166,8 @@ class PPOAgent:
     def update(self, obs: Mapping[str, np.ndarray], raw_actions: np.ndarray, old_log_probs: np.ndarray,
                advantages: np.ndarray, returns: np.ndarray, rng: np.random.Generator) -> dict[str, float]:
         """PPO epochs over flat arrays (N, ...); minibatch order from ``rng``. Mean losses."""
+        if self.acting_only:
+            raise RuntimeError("this agent was loaded from an export for acting: no critic, no optimiser")
         cfg, dev = self.cfg, self.device
         obs_t = {k: torch.from_numpy(np.ascontiguousarray(obs[k])).to(dev) for k in self.obs_keys}
         act_t, old_t, adv_t, ret_t = (torch.from_numpy(np.asarray(x, np.float32)).to(dev)
@@ -215,9 +221,21 @@ class PPOAgent:
             "n_updates": self.n_updates,
         }
 
+    @staticmethod
+    def acting_state(sd: Mapping[str, Any]) -> dict[str, Any]:
+        """The part of a :meth:`state_dict` that act() reads: encoder, actor and log-std, configs and
+        sampling RNG (no critic, no optimiser); from_state_dict loads it for acting only."""
+        kept = {k: sd[k] for k in ("format", "config", "encoder", "obs_spec", "act_dim", "generator", "n_updates") if k in sd}
+        return {**kept, "acting_only": True, "nets": only_modules(sd["nets"], ACTING_NETS)}
+
     def load_state_dict(self, sd: Mapping[str, Any]) -> None:
-        self.nets.load_state_dict(sd["nets"])
-        self.opt.load_state_dict(sd["opt"])
+        """Restore everything :meth:`state_dict` wrote, or an :meth:`acting_state` (then acting only)."""
+        self.acting_only = bool(sd.get("acting_only"))
+        if self.acting_only:
+            load_modules(self.nets, sd["nets"], ACTING_NETS)
+        else:
+            self.nets.load_state_dict(sd["nets"])
+            self.opt.load_state_dict(sd["opt"])
         self.generator.set_state(sd["generator"].cpu())
         self.n_updates = int(sd["n_updates"])
 
@@ -237,17 +255,3 @@ class PPOAgent:
 
     def eval(self) -> PPOAgent:
         return self.train(False)
-
-
-def build_ppo_agent(config: dict, obs_space: Any, device: str | torch.device = "cpu") -> PPOAgent:
-    """The PPO agent of a resolved config (its `encoder:` and `ppo:` blocks and seed)."""
-    return PPOAgent(obs_space, 2, EncoderConfig.from_dict(config["encoder"]),
-                    PPOConfig.from_dict(config["ppo"], seed=int(config["seed"])), device)
-
-
-def load_ppo_agent(checkpoint: Mapping[str, Any], device: str | torch.device = "cpu") -> PPOAgent:
-    """The (eval-mode) PPO agent of a training checkpoint dict (last.pt or best.pt)."""
-    if "agent" not in checkpoint:
-        raise UserInputError("checkpoint: holds no agent")
-    return PPOAgent.from_state_dict(checkpoint["agent"], device).eval()
-

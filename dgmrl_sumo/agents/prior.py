@@ -43,14 +43,14 @@ MEAN_HEADS = ("linear", "tanh", "residual")
 @dataclass
 class PriorConfig(ConfigSection):
     """The ensemble's own settings of the `prior:` block, under the yaml's names (the block's data
-    settings, PIPELINE_KEYS, belong to training.artifacts)."""
+    settings, PIPELINE_KEYS, belong to training.prior_pipeline)."""
 
     SECTION = "prior"
 
     members: int = 5  # K, the ensemble size (paper eqs. 11-12)
     lr: float = 3e-4
-    batch_size: int = 32
-    epochs: int = 100
+    batch_size: int = 64
+    epochs: int = 8
     label_noise: float = 0.02  # EPRL: N(0, 0.1 m/s) on the speed, 0.02 in the normalised action
     min_std: float = 0.1  # EPRL: softplus std + 0.1 per member
     hidden: tuple[int, ...] = (256, 256)
@@ -68,6 +68,12 @@ class PriorConfig(ConfigSection):
             raise UserInputError("prior: epochs, label_noise, min_std must be >= 0 and lr > 0")
         if self.mean_head not in MEAN_HEADS:
             raise UserInputError(f"prior.mean_head: unknown value {self.mean_head!r} (choose from {', '.join(MEAN_HEADS)})")
+
+
+def prior_encoder_defaults() -> EncoderConfig:
+    """The `prior.encoder` block's defaults: the policy encoder's with the static GCN graph encoder
+    (the scenario's one prior, which every KL method and ablation shares)."""
+    return EncoderConfig(graph_encoder="gcn")
 
 
 class PriorMember(nn.Module):
@@ -104,7 +110,7 @@ class ExpertPrior(nn.Module):
     Args:
         obs_space: gymnasium Dict space (or ``{key: (shape, dtype)}``) of one observation.
         act_dim: action size.
-        encoder_cfg: encoder of every member (e.g. DGMRL's both/stc_dgnn/attention).
+        encoder_cfg: encoder of every member (default: prior_encoder_defaults(), the `prior.encoder` block's).
         cfg: :class:`PriorConfig`.
         device: "cpu", "cuda" or "auto".
     """
@@ -114,7 +120,7 @@ class ExpertPrior(nn.Module):
         super().__init__()
         self.spec = obs_spec(obs_space)
         self.act_dim = int(act_dim)
-        self.encoder_cfg = encoder_cfg or EncoderConfig()
+        self.encoder_cfg = encoder_cfg or prior_encoder_defaults()
         self.cfg = cfg or PriorConfig()
         self.device = resolve_device(device)
         members = []

@@ -1,5 +1,5 @@
 """What a training run folder holds for its users: the checkpoint to act with, and the small
-exported form of a run (no replay buffer, no optimiser moments)."""
+exported form of a run (what acting and evaluation read: no replay buffer, optimisers or critics)."""
 from __future__ import annotations
 
 import filecmp
@@ -7,6 +7,7 @@ import shutil
 from pathlib import Path
 
 from dgmrl_sumo.agents.common import atomic_torch_save, load_checkpoint
+from dgmrl_sumo.agents.factory import family_of
 from dgmrl_sumo.core.errors import UserInputError
 from dgmrl_sumo.core.paths import display
 
@@ -22,22 +23,20 @@ def checkpoint_of_run(run: str | Path) -> Path:
 
 
 def export_run(run: str | Path, out: str | Path, checkpoint: str = "best.pt") -> Path:
-    """Copy a run's config, log, prior and a checkpoint to `out`, without optimiser moments.
+    """Copy a run's config, log, prior and a checkpoint to `out`, the checkpoint's agent cut to what
+    it acts with (the agent class's ``acting_state``: e.g. SAC-KL's encoder and actor, not its
+    target encoder, Q1, Q2, V, target V or optimisers).
 
-    The result is a small run folder that `evaluate`, `bench` and `render --run` accept (it cannot be
-    resumed: the replay buffer and Adam moments are left out).
+    The result is a small run folder that `evaluate`, `bench` and `render --run` accept and that
+    acts exactly as the run did; it cannot be resumed or trained on.
     """
     run, out = Path(run), Path(out)
     source = run / "checkpoints" / checkpoint
     if not source.is_file():
         raise UserInputError(f"{display(source)}: no such checkpoint")
     ck = load_checkpoint(source)
-    agent_sd = dict(ck["agent"])
-    for key in ("critic_opt", "actor_opt", "alpha_opt"):
-        if isinstance(agent_sd.get(key), dict):
-            agent_sd[key] = {**agent_sd[key], "state": {}}
     slim = {k: v for k, v in ck.items() if k in ("format", "config", "step", "episodes", "best_score")}
-    slim["agent"] = agent_sd
+    slim["agent"] = family_of(ck["config"]).agent_class.acting_state(ck["agent"])
     (out / "checkpoints").mkdir(parents=True, exist_ok=True)
     for name in ("config.yaml", "training_log.csv", "prior.pt"):
         src, dst = run / name, out / name

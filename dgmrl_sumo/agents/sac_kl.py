@@ -46,9 +46,11 @@ from torch import nn
 
 from dgmrl_sumo.agents.common import (
     graph_dims,
+    load_modules,
     make_adam,
     obs_spec,
     obs_to_tensors,
+    only_modules,
     polyak_update,
     set_requires_grad,
     spec_to_plain,
@@ -64,13 +66,16 @@ from dgmrl_sumo.models.heads import GaussianPolicyHead, QHead, VHead, mlp
 
 PRIOR_MEAN, PRIOR_STD = "prior_mean", "prior_std"
 ACTOR_ENCODERS = ("detached", "shared", "separate")
+WARMUP_POLICIES = ("random", "prior")
 LOG_STD_MIN, LOG_STD_MAX = -5.0, 2.0
+# the networks act() reads (SACKL.nets names): the actor on the critic's encoder, or on its own
+ACTING_NETS, ACTING_NETS_SEPARATE = ("encoder", "actor"), ("actor_encoder", "actor")
 
 
 @dataclass
 class SACKLConfig(ConfigSection):
     """The `sac:` block of a config, field for field (experiments/defaults.yaml documents each key;
-    ``squash`` and ``seed`` are set by code). ``buffer_size``, ``warmup_steps``,
+    ``squash`` and ``seed`` are set by code). ``buffer_size``, ``warmup_steps``, ``warmup_policy``,
     ``updates_per_step`` and ``use_prior`` are read by the trainer."""
 
     SECTION = "sac"
@@ -82,6 +87,8 @@ class SACKLConfig(ConfigSection):
     batch_size: int = 32
     buffer_size: int = 200_000
     warmup_steps: int = 5_000
+    warmup_policy: str = "random"  # who acts during the warm-up: "random" (EPRL) or "prior" (IBRL-style)
+    pretrain_updates: int = 0  # at the warm-up's end: updates in which the actor only imitates the prior
     updates_per_step: int = 1
     hidden: tuple[int, ...] = (256, 256)
     actor_encoder: str = "detached"  # critic features: "detached", or "shared" (KL trains them); "separate" encoder
@@ -102,6 +109,13 @@ class SACKLConfig(ConfigSection):
         if self.actor_encoder not in ACTOR_ENCODERS:
             raise UserInputError(f"sac.actor_encoder: unknown value {self.actor_encoder!r} "
                                  f"(choose from {', '.join(map(repr, ACTOR_ENCODERS))})")
+        if self.warmup_policy not in WARMUP_POLICIES:
+            raise UserInputError(f"sac.warmup_policy: unknown value {self.warmup_policy!r} "
+                                 f"(choose from {', '.join(map(repr, WARMUP_POLICIES))})")
+        if (self.warmup_policy == "prior" or self.pretrain_updates) and not self.use_prior:
+            raise UserInputError("sac.warmup_policy prior and sac.pretrain_updates need an expert prior (sac.use_prior: true)")
+        if int(self.pretrain_updates) < 0:
+            raise UserInputError(f"sac.pretrain_updates: must be >= 0, got {self.pretrain_updates!r}")
         if self.alpha < 0:
             raise UserInputError(f"sac.alpha: must be >= 0, got {self.alpha}")
         if self.alpha == 0 and (self.kl_budget is not None or (not self.use_prior and self.auto_entropy)):
@@ -147,7 +161,7 @@ class SACKL:
 
     Args:
         obs_space: gymnasium Dict space (or ``{key: (shape, dtype)}``) of one observation.
-        act_dim: action size (2).
+        act_dim: action size (envs.spec.ACTION_DIM).
         encoder_cfg: the scene encoder (DGMRL: both/stc_dgnn/attention; EPRL: image).
         cfg: :class:`SACKLConfig`.
         prior: a fitted :class:`ExpertPrior` (frozen here), or None for plain SAC.
@@ -215,7 +229,7 @@ class SACKL:
         self.obs_keys = tuple(self.encoder.obs_keys)
         self.generator = torch.Generator().manual_seed(cfg.seed + 7)  # act() sampling
         self.n_updates = 0
-        self._acting_only = False  # set by from_state_dict when the prior was left out
+        self._acting_only = False  # set by from_state_dict: loaded without its prior, or from an acting_state
 
     def compile(self) -> SACKL:
         """torch.compile the graph encoders' forward (online, target, the actor's own): the STC-DGNN's
@@ -288,10 +302,13 @@ class SACKL:
                     batch.extras[PRIOR_STD].to(self.device))
         return self.prior.distribution(obs)
 
-    def update(self, batch: Batch) -> dict[str, float]:
-        """One gradient step of critic (Q1, Q2, V, encoder), actor and alpha; polyak target."""
+    def update(self, batch: Batch, imitate_prior: bool = False) -> dict[str, float]:
+        """One gradient step of critic (Q1, Q2, V, encoder), actor and alpha; polyak target.
+
+        imitate_prior: the actor's loss is the KL to the prior alone (no Q term, alpha untouched),
+        the critics learn as usual: the pre-training that starts the actor at the prior."""
         if self._acting_only:
-            raise RuntimeError("this agent was loaded without its expert prior: acting only")
+            raise RuntimeError("this agent was loaded for acting only (without its expert prior, or from an export)")
         dev = self.device
         keys = set(self.obs_keys) | (set(self.prior.obs_keys) if self.prior else set())
         obs = {k: batch.obs[k].to(dev, non_blocking=True) for k in keys if k in batch.obs}
@@ -327,7 +344,7 @@ class SACKL:
         v_target = (q_pi - alpha * penalty if in_value else q_pi).detach()
         v = self.v(feat)
         v_loss = 0.5 * F.mse_loss(v, v_target)
-        actor_loss = (alpha * penalty - q_pi).mean()
+        actor_loss = penalty.mean() if imitate_prior else (alpha * penalty - q_pi).mean()
 
         self.critic_opt.zero_grad(set_to_none=True)
         self.actor_opt.zero_grad(set_to_none=True)
@@ -340,7 +357,7 @@ class SACKL:
 
         stats = [q_loss.detach(), v_loss.detach(), actor_loss.detach(), q1.detach().mean(),
                  penalty.detach().mean(), std.detach().mean()]
-        if self.alpha_opt is not None:
+        if self.alpha_opt is not None and not imitate_prior:
             if self.prior is not None:  # raise alpha while the KL exceeds its budget
                 alpha_loss = self.log_alpha * (self.cfg.kl_budget - penalty.detach().mean())
             else:
@@ -377,16 +394,32 @@ class SACKL:
             "n_updates": self.n_updates,
         }
 
+    @staticmethod
+    def acting_state(sd: Mapping[str, Any]) -> dict[str, Any]:
+        """The part of a :meth:`state_dict` that act() reads: the actor and the encoder it reads (the
+        critic's, or its own with actor_encoder separate), configs and sampling RNG; no target
+        encoder, Q1, Q2, V, target V or optimisers. from_state_dict loads it for acting only."""
+        acting = ACTING_NETS_SEPARATE if any(k.startswith("actor_encoder.") for k in sd["nets"]) else ACTING_NETS
+        kept = {k: sd[k] for k in ("format", "config", "encoder", "obs_spec", "act_dim", "has_prior", "log_alpha",
+                                   "generator", "n_updates") if k in sd}
+        return {**kept, "acting_only": True, "nets": only_modules(sd["nets"], acting)}
+
     def load_state_dict(self, sd: Mapping[str, Any]) -> None:
-        """Restore everything :meth:`state_dict` wrote (same configs)."""
+        """Restore everything :meth:`state_dict` wrote (same configs), or the acting part of it."""
         if bool(sd.get("has_prior")) != (self.prior is not None) and not self._acting_only:
             raise UserInputError("checkpoint: trained " + ("with" if sd.get("has_prior")
                                  else "without") + " an expert prior, this agent differs")
-        self.nets.load_state_dict(sd["nets"])
-        self.critic_opt.load_state_dict(sd["critic_opt"])
-        self.actor_opt.load_state_dict(sd["actor_opt"])
-        if self.alpha_opt is not None and sd.get("alpha_opt") is not None:
-            self.alpha_opt.load_state_dict(sd["alpha_opt"])
+        if sd.get("acting_only"):
+            if not self._acting_only:
+                raise UserInputError("checkpoint: an export for acting (no critics, no optimisers): it cannot train")
+            load_modules(self.nets, sd["nets"],
+                         ACTING_NETS_SEPARATE if self.actor_encoder is not None else ACTING_NETS)
+        else:
+            self.nets.load_state_dict(sd["nets"])
+            self.critic_opt.load_state_dict(sd["critic_opt"])
+            self.actor_opt.load_state_dict(sd["actor_opt"])
+            if self.alpha_opt is not None and sd.get("alpha_opt") is not None:
+                self.alpha_opt.load_state_dict(sd["alpha_opt"])
         with torch.no_grad():
             self.log_alpha.copy_(sd["log_alpha"].to(self.device))
         self.generator.set_state(sd["generator"].cpu())
@@ -398,12 +431,14 @@ class SACKL:
         """Rebuild an agent from :meth:`state_dict` alone (configs and spaces are inside).
 
         Pass the prior it was trained with to continue training; without it, an agent trained
-        with a prior is loaded for acting only (``act`` works, ``update`` raises)."""
+        with a prior is loaded for acting only (``act`` works, ``update`` raises), as is an
+        :meth:`acting_state`."""
         if not isinstance(sd, Mapping) or sd.get("format") != "dgmrl_sumo.sac_kl/1":
             raise UserInputError("checkpoint: not a SACKL state (format dgmrl_sumo.sac_kl/1)")
         cfg = SACKLConfig.from_saved(sd["config"], with_prior=bool(sd.get("has_prior")))
-        acting_only = bool(sd.get("has_prior")) and prior is None
-        if acting_only:  # same (unsquashed) policy head as in training; update() is refused
+        without_its_prior = bool(sd.get("has_prior")) and prior is None
+        acting_only = without_its_prior or bool(sd.get("acting_only"))
+        if without_its_prior:  # same (unsquashed) policy head as in training; update() is refused
             cfg = dataclasses.replace(cfg, squash=False)
         agent = cls(sd["obs_spec"], int(sd["act_dim"]), EncoderConfig.from_dict(sd["encoder"]),
                     cfg, prior, device)

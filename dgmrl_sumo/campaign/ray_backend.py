@@ -46,7 +46,8 @@ def run_ray(jobs: list[tuple[RunSpec, int]], campaign: Campaign, address: str | 
 
     started = not ray.is_initialized()
     if started:
-        ray.init(address=address, log_to_driver=True, include_dashboard=False)
+        # "local": a new instance here, never one some other program left running on this machine
+        ray.init(address=address or "local", log_to_driver=True, include_dashboard=False)
     try:
         res = campaign.resources
         gpus = res.gpus if ray.cluster_resources().get("GPU", 0) > 0 else 0  # device auto then picks the GPU

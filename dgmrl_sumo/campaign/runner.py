@@ -41,8 +41,9 @@ def run_campaign(campaign: Campaign, parallel: int = 1, backend: str = "local", 
         return 0
     threads = campaign.resources.cpus if backend == "ray" else local_threads(parallel)
     where = "Ray" if backend == "ray" else f"this machine, {parallel} at a time"
+    used = sorted({spec.torch_threads(threads) for spec in todo})  # a file's own torch_threads wins
     print(f"campaign {campaign.name}: {len(todo)} of {len(statuses)} runs to train or evaluate on {where} "
-          f"(torch_threads {threads}); runs in {display(campaign.storage)}")
+          f"(torch_threads {'/'.join(map(str, used))}); runs in {display(campaign.storage)}")
     failed: list[str] = []
 
     def report(spec: RunSpec, error: str | None) -> None:

@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from dgmrl_sumo.core.config import available_algos, load_config, merge
+from dgmrl_sumo.core.config import available_algos, load_config, merge, nest_dotted
 from dgmrl_sumo.core.errors import UserInputError
 from dgmrl_sumo.core.paths import CHECKPOINTS_DIR, EXPERIMENTS_DIR, PROJECT_ROOT, display, resolve
 from dgmrl_sumo.core.yamlfile import read_yaml
@@ -57,6 +57,10 @@ class RunSpec:
     @property
     def steps(self) -> int:
         return int(self.config["total_steps"])
+
+    def torch_threads(self, offered: int) -> int:
+        """The torch threads the run trains with: its file's own, if it sets them, else `offered`."""
+        return int(self.config["torch_threads"]) if self.fixed_threads else offered
 
 
 @dataclass
@@ -140,9 +144,11 @@ def _check_device(check: _Checker, value: Any) -> str:
 
 
 def _overrides(check: _Checker, data: dict, key: str) -> dict:
-    """A `set:`-style mapping of config overrides, without the keys the grid sets."""
+    """A `set:`-style mapping of config overrides, nested or dotted as `--set` takes them
+    (`sac.lr: 1.0e-4`), as nested mappings; without the keys the grid sets."""
     if not isinstance(data, dict):
         check.fail(key, "must be a mapping of config keys")
+    data = nest_dotted(data, f"{check.shown}: {key}")
     for owned in GRID_OWNED:
         if owned in data:
             check.fail(f"{key}.{owned}", "set by the campaign's grid and top-level keys, not here")
@@ -186,9 +192,9 @@ def load_campaign(name_or_path: str | Path, storage: str | Path | None = None,
     if not isinstance(per_method, dict):
         check.fail("overrides", "must map method names to config overrides")
     methods, scenarios = available_algos(), sorted(load_catalogue(check_files=False))
-    for method, values in per_method.items():
+    for method, values in list(per_method.items()):
         check.names([method], "overrides", methods)
-        _overrides(check, values or {}, f"overrides.{method}")
+        per_method[method] = _overrides(check, values or {}, f"overrides.{method}")
     grid = data["grid"]
     if not isinstance(grid, list) or not grid:
         check.fail("grid", "must be a non-empty list of {methods, scenarios, seeds}")

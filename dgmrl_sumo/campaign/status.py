@@ -17,10 +17,11 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from dgmrl_sumo.campaign.spec import Campaign, RunSpec
-from dgmrl_sumo.campaign.worker import evaluation, is_locked, is_trained, read_state
+from dgmrl_sumo.campaign.worker import evaluation, is_trained, read_state
 from dgmrl_sumo.core.errors import UserInputError
 from dgmrl_sumo.core.files import atomic_write_text
 from dgmrl_sumo.core.paths import display
+from dgmrl_sumo.core.runlock import holder, is_held
 from dgmrl_sumo.core.yamlfile import read_yaml
 from dgmrl_sumo.training.resume_point import read_resume_point
 
@@ -112,12 +113,13 @@ def run_status(spec: RunSpec, committed: Path | None = None) -> RunStatus:
     as an export under `committed` (if that has it)."""
     run_dir, state = spec.run_dir, read_state(spec.run_dir)
     row = _last_log_row(run_dir)
-    trained, locked = is_trained(run_dir, spec.steps), is_locked(run_dir)
+    trained, locked = is_trained(run_dir, spec.steps), is_held(run_dir)
     logged_steps = int(row["step"]) if row else 0
-    resume_point = None if trained or locked else read_resume_point(run_dir)
+    resume_point = None if trained else read_resume_point(run_dir)
     if trained:
         steps, wall = int(state["trained_steps"]), float(state["wall_s"])
-    elif resume_point:  # stopped: what a resume keeps, not the log rows it will redo
+    elif resume_point and not (locked and logged_steps > resume_point[0]):
+        # stopped: what a resume keeps, not the log rows it will redo; running: the further of the two
         steps, wall = resume_point
     else:
         steps, wall = logged_steps, float(row["wall_s"]) if row else None
@@ -125,7 +127,8 @@ def run_status(spec: RunSpec, committed: Path | None = None) -> RunStatus:
     tested = _complete_evaluation(run_dir, spec.eval_episodes) if trained else None
     status = RunStatus(spec, "pending", min(steps, spec.steps), wall, success_20, _success(tested) if tested else None)
     if locked:
-        status.state, status.note = "running", f"on {state.get('host', '?')} (pid {state.get('pid', '?')})"
+        who = holder(run_dir) or state
+        status.state, status.note = "running", f"on {who.get('host', '?')} (pid {who.get('pid', '?')})"
     elif trained and tested:
         status.state = "done"
     elif committed is not None and (export := committed_export(spec, committed)):

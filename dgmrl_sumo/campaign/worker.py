@@ -1,34 +1,28 @@
 """One campaign run, start to finish, in the process that calls `run_one`: train (or resume), evaluate.
 
 The run folder holds, besides what the trainer writes, `campaign_run.json` (the campaign's record:
-state, trained steps, wall time, how often it resumed, the last error) and `.campaign.lock`, an flock held while a
-process works on the run: `campaign status` reads a held lock as "running", and a second process
-(another `campaign run`, a retried Ray task whose first try still lives) refuses to touch the run.
-The kernel drops the lock when its process dies, kill -9 included.
+state, trained steps, wall time, how often it resumed, the last error). While a process works on the
+run it holds the run folder's lock (core.runlock, the one `train` takes too): `campaign status` reads
+a held lock as "running", and a second process (another `campaign run`, a retried Ray task whose
+first try still lives, a `train --resume`) refuses to touch the run. The kernel drops the lock when
+its process dies, kill -9 included.
 """
 from __future__ import annotations
 
-import fcntl
 import json
 import os
 import shutil
 import socket
 import time
-from collections.abc import Iterator
-from contextlib import contextmanager
 from pathlib import Path
 
 import yaml
 
 from dgmrl_sumo.campaign.spec import RunSpec
 from dgmrl_sumo.core.files import atomic_write_text
+from dgmrl_sumo.core.runlock import hold_run_folder
 
 STATE_FILE = "campaign_run.json"
-LOCK_FILE = ".campaign.lock"
-
-
-class RunBusy(RuntimeError):
-    """Another process holds the run's lock."""
 
 
 def one_line(exc: BaseException) -> str:
@@ -56,32 +50,6 @@ def is_trained(run_dir: Path, steps: int) -> bool:
     return int(read_state(run_dir).get("trained_steps", 0)) >= steps
 
 
-@contextmanager
-def run_lock(run_dir: Path) -> Iterator[None]:
-    """Hold the run's lock for the block; RunBusy if another process holds it."""
-    fd = os.open(Path(run_dir) / LOCK_FILE, os.O_RDWR | os.O_CREAT, 0o644)
-    try:
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            raise RunBusy(f"{run_dir}: another process is working on this run") from None
-        yield
-    finally:
-        os.close(fd)
-
-
-def is_locked(run_dir: Path) -> bool:
-    """Whether some process holds the run's lock right now."""
-    path = Path(run_dir) / LOCK_FILE
-    if not path.is_file():
-        return False
-    try:
-        with run_lock(run_dir):
-            return False
-    except RunBusy:
-        return True
-
-
 def _clear_stale(run_dir: Path) -> None:
     """Before a fresh start in a used folder (killed before its first last.pt): drop what the
     earlier try wrote, so that only this run's rows and events remain. prior.pt stays (the same prior)."""
@@ -102,10 +70,10 @@ def train(spec: RunSpec, torch_threads: int) -> dict:
     else:
         _clear_stale(run_dir)
     # steps, threads and device belong to this invocation, not to the run's settings
-    config.update(total_steps=spec.steps, device=spec.config["device"],
-                  torch_threads=int(spec.config["torch_threads"]) if spec.fixed_threads else torch_threads)
+    config.update(total_steps=spec.steps, device=spec.config["device"], torch_threads=spec.torch_threads(torch_threads))
     from dgmrl_sumo.training.launch import make_trainer  # deferred: torch (campaign status needs none)
 
+    # the trainer itself, not main_train: run_one holds the run folder's lock already
     return make_trainer(config, run_dir, resume=resume, progress=False).run()
 
 
@@ -131,7 +99,7 @@ def evaluate(spec: RunSpec, workers: int) -> list:
 def run_one(spec: RunSpec, torch_threads: int) -> dict:
     """Train the run unless trained, then evaluate it; its campaign_run.json says how it went."""
     spec.run_dir.mkdir(parents=True, exist_ok=True)
-    with run_lock(spec.run_dir):
+    with hold_run_folder(spec.run_dir, f"campaign run {spec.name}"):
         write_state(spec.run_dir, state="running", error=None, total_steps=spec.steps)
         try:
             if not is_trained(spec.run_dir, spec.steps):

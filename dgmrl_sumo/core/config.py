@@ -19,7 +19,7 @@ from dgmrl_sumo.core.paths import EXPERIMENTS_DIR, display
 from dgmrl_sumo.core.yamlfile import read_yaml
 
 DEFAULTS_FILE = EXPERIMENTS_DIR / "defaults.yaml"
-RESERVED_FILES = {"defaults", "scenarios"}
+RESERVED_FILES = {"defaults", "scenarios", "shifts"}
 
 
 def _load_yaml_mapping(path: Path) -> dict:
@@ -78,6 +78,32 @@ def merge(base: dict, overlay: dict, source: str, prefix: str = "") -> dict:
         else:
             out[key] = float(value) if isinstance(default, float) and value is not None else value
     return out
+
+
+def nest_dotted(overrides: dict, source: str) -> dict:
+    """Config overrides whose keys may be dotted as `--set` takes them (`sac.lr: 1.0e-4`) as nested
+    mappings (`sac: {lr: 1.0e-4}`); both forms may be mixed, a key given twice is an error."""
+    result: dict = {}
+    for key, value in overrides.items():
+        parts = str(key).strip().split(".")
+        if not all(parts):
+            raise UserInputError(f"{source}: bad key {key!r}")
+        for part in reversed(parts[1:]):
+            value = {part: value}
+        _add(result, parts[0], nest_dotted(value, source) if isinstance(value, dict) else value, source)
+    return result
+
+
+def _add(node: dict, key: str, value: Any, source: str, prefix: str = "") -> None:
+    """node[key] = value, mappings merged key by key."""
+    name = f"{prefix}{key}"
+    if key not in node:
+        node[key] = value
+    elif isinstance(node[key], dict) and isinstance(value, dict):
+        for inner_key, inner in value.items():
+            _add(node[key], inner_key, inner, source, f"{name}.")
+    else:
+        raise UserInputError(f"{source}: {name} is given twice")
 
 
 def parse_set(items: list[str]) -> dict:

@@ -11,7 +11,7 @@ from dgmrl_sumo.agents.prior import ExpertPrior
 from dgmrl_sumo.agents.run_files import checkpoint_of_run
 from dgmrl_sumo.core.errors import UserInputError
 from dgmrl_sumo.core.paths import display
-from dgmrl_sumo.envs.spec import env_kwargs_of
+from dgmrl_sumo.envs.spec import decision_kwargs_of, env_kwargs_of
 
 
 class AgentPolicy:
@@ -22,7 +22,7 @@ class AgentPolicy:
         self.config = config
         self.source = source
         # the observation it was trained on: runs of methods that read no BEV drew none
-        self.env_kwargs = {**env_kwargs_of(config), "obs_keys": tuple(agent.spec)}
+        self.env_kwargs = {**env_kwargs_of(config), **decision_kwargs_of(config), "obs_keys": tuple(agent.spec)}
 
     def reset(self, seed: int) -> None:
         pass
@@ -61,7 +61,7 @@ def load_policy(run: str | Path | None = None, checkpoint: str | Path | None = N
     if not isinstance(ck, dict) or "config" not in ck or "agent" not in ck:
         raise UserInputError(f"{display(checkpoint)}: not a dgmrl_sumo training checkpoint")
     try:
-        return AgentPolicy(load_agent(ck, checkpoint.parent.parent, device), ck["config"], checkpoint)
+        return AgentPolicy(load_agent(ck, device), ck["config"], checkpoint)
     except (KeyError, TypeError, ValueError, RuntimeError) as exc:  # e.g. weights that do not fit the config
         reason = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         raise UserInputError(f"{display(checkpoint)}: its networks do not match its config ({reason[:160]})") from None

@@ -13,6 +13,7 @@ import numpy as np
 
 from dgmrl_sumo.core.errors import UserInputError
 from dgmrl_sumo.drivers.base import Policy
+from dgmrl_sumo.envs.spec import ACTION_DIM
 
 
 class ExpertDriver:
@@ -45,7 +46,7 @@ class RandomDriver:
         self.rng = np.random.default_rng(seed)
 
     def act(self, obs):
-        return self.rng.uniform(-1.0, 1.0, 2).astype(np.float32)
+        return self.rng.uniform(-1.0, 1.0, ACTION_DIM).astype(np.float32)
 
 
 REFERENCE_DRIVERS = {"expert": ExpertDriver, "constant_speed": ConstantSpeedDriver, "random": RandomDriver}

@@ -13,6 +13,7 @@ from gymnasium import spaces
 from dgmrl_sumo.core.errors import UserInputError
 from dgmrl_sumo.core.paths import EGO_ROUTES, resolve
 from dgmrl_sumo.envs.spec import (
+    ACTION_DIM,
     BEV_CHANNELS_PER_FRAME,
     BEV_FRAMES,
     BEV_M_PER_PX,
@@ -32,6 +33,8 @@ from dgmrl_sumo.sim.session import EGO_ID, STEP_LENGTH_S, SumoSession
 
 MAX_INSERTION_WAIT_STEPS = 600
 EGO_DRIVERS = ("agent", "sumo")
+COLLISION, GOAL = "collision", "goal"  # how a simulation step can end an episode
+TASK_REWARD = {COLLISION: -1.0, GOAL: 1.0}  # the sparse reward of a step's outcome; 0 otherwise
 
 _SESSION: SumoSession | None = None
 
@@ -46,11 +49,11 @@ def _session() -> SumoSession:
 
 def episode_traffic_seed(seed_range: tuple[int, int], split: str, seed: int | None,
                          rng: np.random.Generator) -> int:
-    """The SUMO traffic seed of an episode: drawn from the range in training; on the test split,
-    reset seed i takes lo + i mod (hi - lo), so that test episodes 0 .. hi - lo - 1 each see their
-    own held-out traffic."""
+    """The SUMO traffic seed of an episode: drawn from the range in training; on the val and test
+    splits, reset seed i takes lo + i mod (hi - lo), so that episodes 0 .. hi - lo - 1 each see
+    their own held-out traffic."""
     lo, hi = seed_range
-    if split == "test" and seed is not None:
+    if split in ("val", "test") and seed is not None:
         return lo + int(seed) % (hi - lo)
     return int(rng.integers(lo, hi))
 
@@ -79,7 +82,10 @@ class DrivingEnv(gym.Env):
     `split` ("train" or "test" traffic seeds), `n_nodes`, `radius`, `tau`, `max_steps`,
     `ego_driver` ("agent", or "sumo" for SUMO's own driver: the action is ignored and
     info["expert_action"] says what SUMO did, in the action space), `obs_keys` (the observation
-    keys to build, default all four: a method that reads no BEV does not pay for drawing it).
+    keys to build, default all four: a method that reads no BEV does not pay for drawing it),
+    `action_repeat` (simulation steps of 0.1 s per decision: the action is held for that many
+    steps; a collision or the goal in any of them ends the step with its reward; the observation
+    history stays at 0.1 s spacing, so policies and priors see the same kind of frames).
 
     Step info: is_success, collision, traffic_seed; collisions [(collider, victim, type)] on a
     collision; timeout and episode_steps at the end. `states` holds the vehicles of the last
@@ -105,6 +111,7 @@ class DrivingEnv(gym.Env):
         render_mode: str | None = None,
         catalogue: str | None = None,
         obs_keys: tuple[str, ...] = OBS_KEYS,
+        action_repeat: int = 1,
     ) -> None:
         super().__init__()
         sc = scenario if isinstance(scenario, Scenario) else get_scenario(scenario, catalogue)
@@ -125,6 +132,9 @@ class DrivingEnv(gym.Env):
             raise UserInputError(f"ego_driver: unknown value {ego_driver!r} (choose from {', '.join(EGO_DRIVERS)})")
         if render_mode not in (None, "rgb_array"):
             raise UserInputError(f"render_mode: unknown value {render_mode!r} (choose from rgb_array)")
+        if int(action_repeat) != action_repeat or int(action_repeat) < 1:
+            raise UserInputError(f"action_repeat: must be an integer >= 1, got {action_repeat!r}")
+        self.action_repeat = int(action_repeat)
         if int(n_nodes) < 1 or radius <= 0 or tau <= 0:
             raise UserInputError("n_nodes, radius and tau: must be positive")
         check_scenario_files(sc, sc.density)
@@ -139,7 +149,7 @@ class DrivingEnv(gym.Env):
         n_feat = self.graph_builder.n_features
         self.obs_keys = check_obs_keys(obs_keys)
         self.observation_space = observation_space(self.n_nodes, n_feat, self.obs_keys)
-        self.action_space = spaces.Box(-1.0, 1.0, (2,), np.float32)
+        self.action_space = spaces.Box(-1.0, 1.0, (ACTION_DIM,), np.float32)
         # observation history, oldest first; the newest frame/snapshot is drawn into it in place
         self._bev = RollingStack(BEV_FRAMES, (BEV_CHANNELS_PER_FRAME, BEV_SIZE_PX, BEV_SIZE_PX), np.uint8)
         self._features = RollingStack(GRAPH_STEPS, (self.n_nodes, n_feat), np.float32)
@@ -195,8 +205,42 @@ class DrivingEnv(gym.Env):
                                "(libsumo runs one per process): use SumoVectorEnv for several envs")
         if self.ego_driver == "agent":
             speed, lane_change = action_to_controls(action)
-            sim.apply_ego_action(speed, lane_change)
-        elif self._pushed_to is not None:
+            sim.apply_ego_action(speed, lane_change)  # SUMO holds the target speed until the next decision
+        for sub_step in range(self.action_repeat):
+            outcome, info = self._sim_step(sim)
+            terminated, truncated = self._is_terminated(outcome), self._is_truncated(outcome)
+            if terminated or truncated or sub_step == self.action_repeat - 1:
+                break
+            self._observe(reset=False, copy=False)  # the history keeps every 0.1 s frame
+        self._done = terminated or truncated
+        info = self._info(info, outcome, sub_step + 1, truncated)
+        # After the ego has gone (collision, end of route) the last scene is observed once more.
+        obs = self._observe(reset=False)
+        return obs, self._reward(outcome), terminated, truncated, info
+
+    # the step's parts, as highway-env's: reward, termination, truncation and info of an outcome
+    def _reward(self, outcome: str | None) -> float:
+        return TASK_REWARD.get(outcome, 0.0)
+
+    def _is_terminated(self, outcome: str | None) -> bool:
+        return outcome is not None
+
+    def _is_truncated(self, outcome: str | None) -> bool:
+        return outcome is None and self._steps >= self.scenario.max_steps
+
+    def _info(self, info: dict[str, Any], outcome: str | None, sim_steps: int, truncated: bool) -> dict[str, Any]:
+        """The last simulation step's info, with the decision's: is_success, sim_steps, and at the
+        episode's end timeout and episode_steps."""
+        info["is_success"] = outcome == GOAL
+        info["sim_steps"] = sim_steps
+        if self._done:
+            info["timeout"] = truncated
+            info["episode_steps"] = self._steps
+        return info
+
+    def _sim_step(self, sim: SumoSession) -> tuple[str | None, dict[str, Any]]:
+        """One 0.1 s simulation step: its outcome (COLLISION, GOAL or None) and its info."""
+        if self._pushed_to is not None:
             sim.apply_ego_action(self._pushed_to, 0)
         sim.step()
         self._steps += 1
@@ -205,37 +249,19 @@ class DrivingEnv(gym.Env):
         collided = any(EGO_ID in c[:2] for c in collisions)
         ids = sim.vehicle_ids()
         info: dict[str, Any] = {"is_success": False, "collision": collided, "traffic_seed": self._episode_seed}
-        terminated = truncated = False
-        reward = 0.0
         if collided or EGO_ID not in ids:
             # The ego is removed on a collision; it also leaves at its route's end (past the goal).
-            terminated = True
             if collided:
-                reward = -1.0
                 info["collisions"] = collisions
-            else:
-                reward = 1.0
-                info["is_success"] = True
-        else:
-            edge, pos, lane_index = sim.ego_road()
-            if self.ego_driver == "sumo" and self._pushed_to is None:
-                info["expert_action"] = controls_to_action(
-                    sim.ego_speed(), lane_change_between(self._road, (edge, lane_index)))
-            self._road = (edge, lane_index)
-            self._states = sim.vehicle_states(ids)
-            if edge == sc.goal_edge and pos >= sc.goal_pos:
-                terminated = True
-                reward = 1.0
-                info["is_success"] = True
-        if not terminated and self._steps >= sc.max_steps:
-            truncated = True
-        if terminated or truncated:
-            self._done = True
-            info["timeout"] = truncated
-            info["episode_steps"] = self._steps
-        # After the ego has gone (collision, end of route) the last scene is observed once more.
-        obs = self._observe(reset=False)
-        return obs, reward, terminated, truncated, info
+                return COLLISION, info
+            return GOAL, info
+        edge, pos, lane_index = sim.ego_road()
+        if self.ego_driver == "sumo" and self._pushed_to is None:
+            info["expert_action"] = controls_to_action(
+                sim.ego_speed(), lane_change_between(self._road, (edge, lane_index)))
+        self._road = (edge, lane_index)
+        self._states = sim.vehicle_states(ids)
+        return (GOAL if edge == sc.goal_edge and pos >= sc.goal_pos else None), info
 
     def push(self, speed: float | None) -> None:
         """SUMO-driven ego only (DART-style recording): from the next step on, drive at target
@@ -281,8 +307,9 @@ class DrivingEnv(gym.Env):
         pass
 
     # --- internals -----------------------------------------------------------------------
-    def _observe(self, reset: bool) -> dict[str, np.ndarray]:
-        """Draw the newest BEV frame and graph snapshot into the history stacks; a copy of them."""
+    def _observe(self, reset: bool, copy: bool = True) -> dict[str, np.ndarray] | None:
+        """Draw the newest BEV frame and graph snapshot into the history stacks; a copy of them
+        (None with copy=False: a sub-step of a repeated action only extends the history)."""
         pose = self._states.pose()
         kin = self._states.kinematics()
         stacks = (self._bev, self._features, self._adjacency, self._mask)
@@ -295,6 +322,8 @@ class DrivingEnv(gym.Env):
         if reset:  # missing history: repeat the episode's first frame (nothing is carried over)
             for st in stacks:
                 st.pad_from_newest()
+        if not copy:
+            return None
         history = {"bev": self._bev, "node_features": self._features, "adjacency": self._adjacency,
                    "node_mask": self._mask}
         obs = {k: history[k].copy() for k in self.obs_keys}

@@ -25,6 +25,8 @@ FRAME_CHANNELS = {"bev": BEV_CHANNELS_PER_FRAME, "node_features": 1, "adjacency"
 #: frames per observation, per key
 HISTORY = {"bev": BEV_FRAMES, "node_features": GRAPH_STEPS, "adjacency": GRAPH_STEPS, "node_mask": GRAPH_STEPS}
 
+#: the action: (target speed, lane change), each in [-1, 1]
+ACTION_DIM = 2
 MAX_SPEED = 10.0  # m/s at action a0 = +1
 LANE_CHANGE_THRESHOLD = 1.0 / 3.0
 #: env options a trained policy depends on (the config's `env` section)
@@ -64,7 +66,7 @@ def action_to_controls(action: np.ndarray) -> tuple[float, int]:
 
     Values outside [-1, 1] are clipped; NaN or infinite values raise ValueError.
     """
-    a = np.asarray(action, dtype=np.float64).reshape(2)
+    a = np.asarray(action, dtype=np.float64).reshape(ACTION_DIM)
     a0, a1 = float(a[0]), float(a[1])
     if not (math.isfinite(a0) and math.isfinite(a1)):
         raise ValueError(f"action: must be finite, got {a.tolist()}")
@@ -86,6 +88,14 @@ def env_kwargs_of(config: dict) -> dict[str, Any]:
     if not env.get("density"):
         kwargs.pop("density", None)
     return kwargs
+
+
+def decision_kwargs_of(config: dict) -> dict[str, Any]:
+    """DrivingEnv options of a config that shape how a policy acts but not what a frame holds:
+    the decision interval (`env.action_repeat`, 0.1 s steps per decision; left out at 1).
+    Demonstrations and priors do not depend on it (their frames stay 0.1 s apart)."""
+    repeat = int(config.get("env", {}).get("action_repeat") or 1)
+    return {"action_repeat": repeat} if repeat != 1 else {}
 
 
 def obs_settings_tag(env_kwargs: dict) -> str:

@@ -25,6 +25,7 @@ import gymnasium as gym
 import numpy as np
 
 from dgmrl_sumo.envs.driving_env import DrivingEnv
+from dgmrl_sumo.envs.wrappers import SpeedBonus
 
 _POLL_MS = 500
 # After answering, a worker polls for the next command this long before it blocks: on this kind of
@@ -55,13 +56,16 @@ def _wait_for_command(poller, spin_s: float) -> None:
             return
 
 
-def _worker(conn, env_kwargs: dict, buffers: dict, index: int, n_envs: int, spin_s: float = 0.0) -> None:
+def _worker(conn, env_kwargs: dict, buffers: dict, index: int, n_envs: int, spin_s: float = 0.0,
+            speed_bonus: float = 0.0) -> None:
     if "torch" in sys.modules:  # only when the start method copied it in: the env itself uses numpy
         sys.modules["torch"].set_num_threads(1)
 
     env = None
     try:
         env = DrivingEnv(**env_kwargs)
+        if speed_bonus:  # shaped here, before a finished episode's reset
+            env = SpeedBonus(env, speed_bonus)
         views = _shared_views(buffers, env.observation_space, n_envs)
 
         def publish(obs: dict) -> None:
@@ -127,13 +131,17 @@ class SumoVectorEnv(gym.vector.VectorEnv):
 
     `spin_us`: how long an idle worker polls for its next command before it blocks (0: block at
     once); by default DEFAULT_SPIN_US when every worker can have a CPU of its own, else 0.
+    `speed_bonus`: the workers' envs are wrapped in envs.wrappers.SpeedBonus (when not 0).
     """
 
     def __init__(self, env_kwargs: dict, n_envs: int, context: str = "forkserver",
-                 spin_us: float | None = None) -> None:
+                 spin_us: float | None = None, speed_bonus: float = 0.0) -> None:
         if int(n_envs) < 1:
             raise ValueError("n_envs must be >= 1")
         probe = DrivingEnv(**env_kwargs)  # validates the files and options here, before any worker
+        if speed_bonus:
+            SpeedBonus(probe, speed_bonus)
+        self.speed_bonus = float(speed_bonus)
         self.single_observation_space = probe.observation_space
         self.single_action_space = probe.action_space
         self.observation_space = gym.vector.utils.batch_space(self.single_observation_space, n_envs)
@@ -163,7 +171,8 @@ class SumoVectorEnv(gym.vector.VectorEnv):
     # --- workers ----------------------------------------------------------------------------------
     def _start(self, i: int) -> None:
         parent, child = self._ctx.Pipe()
-        proc = self._ctx.Process(target=_worker, args=(child, self.env_kwargs, self._buffers, i, self.num_envs, self._spin_s),
+        proc = self._ctx.Process(target=_worker, args=(child, self.env_kwargs, self._buffers, i, self.num_envs, self._spin_s,
+                                                            self.speed_bonus),
                                  daemon=True)
         proc.start()
         child.close()
@@ -304,6 +313,6 @@ class SumoVectorEnv(gym.vector.VectorEnv):
         self._procs = [None] * self.num_envs
 
 
-def make_vector_env(scenario: str, n_envs: int, **env_kwargs: Any) -> SumoVectorEnv:
+def make_vector_env(scenario: str, n_envs: int, speed_bonus: float = 0.0, **env_kwargs: Any) -> SumoVectorEnv:
     """`n_envs` workers of a catalogue scenario; `env_kwargs` as for DrivingEnv."""
-    return SumoVectorEnv({"scenario": scenario, **env_kwargs}, n_envs)
+    return SumoVectorEnv({"scenario": scenario, **env_kwargs}, n_envs, speed_bonus=speed_bonus)

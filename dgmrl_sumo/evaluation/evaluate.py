@@ -8,6 +8,8 @@ import io
 import json
 import math
 import shutil
+import xml.etree.ElementTree as ET
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -21,7 +23,7 @@ from dgmrl_sumo.core.yamlfile import read_yaml
 from dgmrl_sumo.evaluation.stats import summarise, wilson_interval
 from dgmrl_sumo.observe.road import cache_dir
 from dgmrl_sumo.rollout.episodes import EpisodeResult, iter_episodes
-from dgmrl_sumo.scenarios.catalogue import get_scenario
+from dgmrl_sumo.scenarios.catalogue import Scenario, get_scenario
 
 EVAL_FORMAT = 2  # eval.json: {"format", checkpoint_sha, scenario, scenario_sha, split}
 EVAL_COLUMNS = ["seed", "traffic_seed", "success", "collision", "timeout", "return", "length", "time_to_goal_s"]
@@ -57,22 +59,42 @@ def _file_digest(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()[:16]
 
 
-def scenario_digest(scenario: str) -> str:
+def xml_content_digest(path: Path) -> str:
+    """A digest of an XML file's content: its canonical form (C14N 2.0 without comments, layout
+    whitespace stripped), so that a comment or a netconvert header changes nothing; a file that is
+    not XML, or does not parse, by its bytes."""
+    if not path.name.endswith(".xml"):
+        return _file_digest(path)
+    try:
+        canonical = ET.canonicalize(from_file=str(path), strip_text=True)
+    except ET.ParseError:
+        return _file_digest(path)
+    return hashlib.sha256(canonical.encode()).hexdigest()[:16]
+
+
+def scenario_digest(scenario: str | Scenario, file_digest: Callable[[Path], str] = xml_content_digest,
+                    shift: str | None = None) -> str:
     """A digest of what an episode's outcome depends on besides policy and seed: the catalogue
-    entry (step cap, seed ranges, ego, goal) and the contents of its net and route files."""
+    entry (step cap, seed ranges, ego, goal) and the content of its net and route files
+    (`file_digest`: how a file is hashed; evaluations stored before comments were ignored were keyed
+    by the raw bytes, _file_digest: experiments/scripts/rekey_scenario_digests.py moves them over).
+    `scenario` may be a Scenario a distribution shift made, with the shift's name as `shift`."""
 
     def plain(value):
         if isinstance(value, Path):
-            return _file_digest(value) if value.is_file() else "missing"
+            return file_digest(value) if value.is_file() else "missing"
         if isinstance(value, dict):
             return {k: plain(v) for k, v in value.items()}
         if isinstance(value, (list, tuple)):
             return [plain(v) for v in value]
         return value
 
-    entry = dataclasses.asdict(get_scenario(scenario))
+    entry = dataclasses.asdict(scenario if isinstance(scenario, Scenario) else get_scenario(scenario))
     entry.pop("description")
+    entry["seeds"].pop("val", None)  # validation traffic changes no test episode
     entry["ego_routes"] = EGO_ROUTES
+    if shift is not None:  # only then: the digests of the catalogue's own scenarios stay as stored
+        entry["shift"] = shift
     return hashlib.sha256(json.dumps(plain(entry), sort_keys=True).encode()).hexdigest()[:16]
 
 
@@ -115,8 +137,8 @@ def write_stored(csv_path: Path, meta_path: Path, key: EvalKey, results: dict[in
     atomic_write_text(meta_path, json.dumps(key.meta()))
 
 
-def run_eval_key(run: Path, scenario: str | None = None) -> tuple[EvalKey, Path, dict]:
-    """(key, checkpoint file, config) of a run's best checkpoint on test traffic."""
+def run_eval_key(run: Path, scenario: str | None = None, split: str = "test") -> tuple[EvalKey, Path, dict]:
+    """(key, checkpoint file, config) of a run's best checkpoint on a split's traffic (test by default)."""
 
     checkpoint = checkpoint_of_run(run)
     config_file = run / "config.yaml"
@@ -126,13 +148,14 @@ def run_eval_key(run: Path, scenario: str | None = None) -> tuple[EvalKey, Path,
     if not isinstance(config, dict) or not isinstance(config.get("scenario"), str):
         raise UserInputError(f"{display(config_file)}: not a run's config (no scenario)")
     scenario = scenario or config["scenario"]
-    return EvalKey(_file_digest(checkpoint), scenario, scenario_digest(scenario)), checkpoint, config
+    get_scenario(scenario).seed_range(split)
+    return EvalKey(_file_digest(checkpoint), scenario, scenario_digest(scenario), split), checkpoint, config
 
 
 def evaluate_run(run: Path, episodes: int = 200, workers: int = 2, seed: int = 0, scenario: str | None = None,
-                 progress: bool = True, reuse: bool = True, store_dir: Path | None = None
+                 progress: bool = True, reuse: bool = True, store_dir: Path | None = None, split: str = "test"
                  ) -> tuple[list[EpisodeResult], dict]:
-    """Evaluate a run's best checkpoint (deterministic actions) on test traffic.
+    """Evaluate a run's best checkpoint (deterministic actions) on test traffic (or `split`'s).
 
     Episode i uses reset seed `seed + i` on the test split, so results depend only on the checkpoint,
     the scenario and the seeds, never on the number of workers. Episodes are kept per checkpoint
@@ -145,7 +168,7 @@ def evaluate_run(run: Path, episodes: int = 200, workers: int = 2, seed: int = 0
     run = Path(run)
     if episodes < 1:
         raise UserInputError(f"--episodes: must be >= 1, got {episodes}")
-    key, checkpoint, config = run_eval_key(run, scenario)
+    key, checkpoint, config = run_eval_key(run, scenario, split)
     exported = read_stored(run / "eval.csv", run / "eval.json", key) if reuse else {}
     results = _stored_or_run(key, {"checkpoint": str(checkpoint)}, list(range(seed, seed + episodes)), exported,
                              workers, progress, f"evaluate {display(run)}", reuse, store_dir)
@@ -153,28 +176,55 @@ def evaluate_run(run: Path, episodes: int = 200, workers: int = 2, seed: int = 0
 
 
 def evaluate_prior(prior: Path, scenario: str, episodes: int = 200, workers: int = 2, progress: bool = True,
-                   store_dir: Path | None = None) -> list[EpisodeResult]:
-    """An expert prior (a prior.pt) driving alone, by its mixture mean, on test episodes
-    0..episodes-1; kept in the evaluation store by the prior's contents, as a checkpoint is."""
+                   store_dir: Path | None = None, split: str = "test", seed: int = 0) -> list[EpisodeResult]:
+    """An expert prior (a prior.pt) driving alone, by its mixture mean, on episodes seed ..
+    seed + episodes - 1 of a split (test by default); kept in the evaluation store by the prior's
+    contents, as a checkpoint is."""
     prior = Path(prior)
     if not prior.is_file():
         raise UserInputError(f"{display(prior)}: no such prior")
-    key = EvalKey(_file_digest(prior), scenario, scenario_digest(scenario))
-    return _stored_or_run(key, {"prior": str(prior)}, list(range(episodes)), {}, workers, progress,
+    get_scenario(scenario).seed_range(split)
+    key = EvalKey(_file_digest(prior), scenario, scenario_digest(scenario), split)
+    return _stored_or_run(key, {"prior": str(prior)}, list(range(seed, seed + episodes)), {}, workers, progress,
                           f"prior {display(prior)}", True, store_dir)
 
 
-def _stored_or_run(key: EvalKey, driver: dict, seeds: list[int], known: dict[int, EpisodeResult], workers: int,
-                   progress: bool, desc: str, reuse: bool, store_dir: Path | None) -> list[EpisodeResult]:
-    """The episodes `seeds` of `driver` under `key`: from `known`, then the store, the rest run and
-    added to the store (never replacing more stored episodes by fewer)."""
+def driver_identity(driver: str | dict) -> str:
+    """What the store keys a driver's episodes by: a reference driver's name, the contents of a
+    checkpoint or prior file (a run: its best checkpoint)."""
+    if isinstance(driver, str):
+        return f"driver-{driver}"
+    if "run" in driver:
+        return _file_digest(checkpoint_of_run(Path(driver["run"])))
+    return _file_digest(Path(driver.get("checkpoint") or driver["prior"]))
+
+
+def evaluate_policy(driver: str | dict, scenario: str | Scenario, episodes: int, workers: int = 2,
+                    progress: bool = True, store_dir: Path | None = None, shift: str | None = None,
+                    desc: str | None = None) -> list[EpisodeResult]:
+    """Any driver (a reference driver's name, or load_policy's keywords) on test episodes
+    0 .. episodes - 1 of a scenario: a catalogue name, or a Scenario that the distribution shift
+    named `shift` made; kept in the evaluation store by driver_identity and the scenario's digest."""
+    sc = scenario if isinstance(scenario, Scenario) else get_scenario(scenario)
+    key = EvalKey(driver_identity(driver), sc.name, scenario_digest(sc, shift=shift), "test")
+    return _stored_or_run(key, driver, list(range(episodes)), {}, workers, progress,
+                          desc or f"{driver_identity(driver)} {sc.name}", True, store_dir, sc)
+
+
+def _stored_or_run(key: EvalKey, driver: str | dict, seeds: list[int], known: dict[int, EpisodeResult], workers: int,
+                   progress: bool, desc: str, reuse: bool, store_dir: Path | None,
+                   scenario: Scenario | None = None) -> list[EpisodeResult]:
+    """The episodes `seeds` of `driver` under `key`: from `known`, then the store, the rest run (on
+    `scenario`, default the catalogue's key.scenario) and added to the store (never replacing more
+    stored episodes by fewer)."""
     store = key.store_files(store_dir)
     stored = read_stored(*store, key)
     known = {**known, **stored} if reuse else {}
     missing = [s for s in seeds if s not in known]
     if missing:
         check_writable(store[0], "evaluation store ($DGMRL_CACHE)")
-        new = tqdm(iter_episodes(key.scenario, driver, missing, workers=workers, env_kwargs={"split": key.split}),
+        new = tqdm(iter_episodes(scenario or key.scenario, driver, missing, workers=workers,
+                                 env_kwargs={"split": key.split}),
                    total=len(missing), desc=desc, disable=not progress, unit="ep")
         fresh = {r.seed: r for r in new}
         known.update(fresh)
@@ -232,13 +282,25 @@ def main_export(args) -> int:
 
 
 def main_evaluate(args) -> int:
-    run = Path(args.run)
-    results, config = evaluate_run(run, episodes=args.episodes, workers=args.workers, seed=args.seed,
-                                   scenario=args.scenario, progress=not args.quiet, reuse=not args.fresh)
+    if (args.run is None) == (args.prior is None):
+        raise UserInputError("evaluate: give --run DIR or --prior FILE (with --scenario), one of them")
+    if args.prior is not None:
+        if args.scenario is None:
+            raise UserInputError("--prior: needs --scenario")
+        results = evaluate_prior(Path(args.prior), args.scenario, args.episodes, args.workers, not args.quiet,
+                                 split=args.split, seed=args.seed)
+        key = EvalKey(_file_digest(Path(args.prior)), args.scenario, scenario_digest(args.scenario), args.split)
+        method = "prior"
+    else:
+        run = Path(args.run)
+        results, config = evaluate_run(run, episodes=args.episodes, workers=args.workers, seed=args.seed,
+                                       scenario=args.scenario, progress=not args.quiet, reuse=not args.fresh,
+                                       split=args.split)
+        key = run_eval_key(run, args.scenario, args.split)[0]
+        method = config.get("method")
     summary = summarise(results)
     lo, hi = wilson_interval(sum(r.success for r in results), len(results))
-    key = run_eval_key(run, args.scenario)[0]
-    summary.update({"ci_low": lo, "ci_high": hi, "method": config.get("method"), "scenario": key.scenario,
+    summary.update({"ci_low": lo, "ci_high": hi, "method": method, "scenario": key.scenario, "split": key.split,
                     "eval_csv": display(key.store_files()[0])})
     print(json.dumps({k: (round(v, 4) if isinstance(v, float) else v) for k, v in summary.items()}))
     return 0

@@ -28,9 +28,8 @@ class BevCNN(nn.Module):
     def forward(self, bev: torch.Tensor) -> torch.Tensor:
         if bev.dtype != torch.uint8:
             raise TypeError(f"bev must be uint8 (raw pixels), got {bev.dtype}")
-        # uint8 NCHW -> float channels-last in one pass: converting the NHWC view writes a
-        # contiguous NHWC float tensor, whose NCHW permutation is channels-last (2x cheaper than
-        # making the uint8 tensor channels-last first).
-        x = bev.permute(0, 2, 3, 1).float().mul_(1.0 / 255.0).permute(0, 3, 1, 2)
+        # One cast into the layout the convolutions run in: given NCHW input, the channels-last
+        # convolution would copy it to channels-last itself, in the forward and again in the backward.
+        x = bev.to(torch.float32, memory_format=torch.channels_last).mul_(1.0 / 255.0)
         x = self.convs(x).mean(dim=(2, 3))
         return torch.relu(self.fc(x))

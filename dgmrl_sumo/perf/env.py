@@ -9,6 +9,7 @@ import numpy as np
 
 from dgmrl_sumo.core.errors import UserInputError
 from dgmrl_sumo.envs.driving_env import DrivingEnv, _session
+from dgmrl_sumo.envs.spec import ACTION_DIM
 from dgmrl_sumo.envs.vector import make_vector_env
 
 
@@ -18,7 +19,7 @@ def _env_steps_per_s(env, steps: int, rng: np.random.Generator, seed: int) -> tu
     episodes = 0
     start, cpu = time.perf_counter(), time.process_time()
     for _ in range(steps):
-        _, _, terminated, truncated, _ = env.step(rng.uniform(-1, 1, 2).astype(np.float32))
+        _, _, terminated, truncated, _ = env.step(rng.uniform(-1, 1, ACTION_DIM).astype(np.float32))
         if terminated or truncated:
             episodes += 1
             env.reset()
@@ -59,12 +60,12 @@ def _vector_steps_per_s(scenario: str, workers: int, steps: int, seed: int) -> t
         rng = np.random.default_rng(seed)
         venv.reset(seed=seed)
         for _ in range(20):
-            venv.step(rng.uniform(-1, 1, (workers, 2)))
+            venv.step(rng.uniform(-1, 1, (workers, ACTION_DIM)))
         n = max(1, steps // workers)
         pids = venv.worker_pids()
         start, cpu0, wcpu0 = time.perf_counter(), time.process_time(), _cpu_s_of(pids)
         for _ in range(n):
-            venv.step(rng.uniform(-1, 1, (workers, 2)))
+            venv.step(rng.uniform(-1, 1, (workers, ACTION_DIM)))
         wall = time.perf_counter() - start
         cpu = time.process_time() - cpu0 + _cpu_s_of(pids) - wcpu0
         return n * workers / wall, 1000.0 * cpu / (n * workers)

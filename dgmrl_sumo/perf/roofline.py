@@ -17,15 +17,18 @@ import numpy as np
 import torch
 from torch.utils.flop_counter import FlopCounterMode
 
-from dgmrl_sumo.agents.prior import ExpertPrior, PriorConfig
-from dgmrl_sumo.agents.sac_kl import SACKL, SACKLConfig
+from dgmrl_sumo.agents.factory import family_of
+from dgmrl_sumo.agents.sac_kl import SACKL
 from dgmrl_sumo.core.config import available_algos, load_config
 from dgmrl_sumo.core.device import resolve_device
 from dgmrl_sumo.core.errors import UserInputError
-from dgmrl_sumo.models import EncoderConfig
-from dgmrl_sumo.perf.update import DEFAULT_SPACE, best_seconds, random_batch, sync_of
+from dgmrl_sumo.perf.update import DEFAULT_SPACE, best_seconds, config_agent, random_batch, sync_of
+from dgmrl_sumo.training.prior_pipeline import prior_config
 
-METHODS = ("dgmrl", "eprl", "sac_lstm", "dgmrl_gcn", "dgmrl_gcn_gru", "dgmrl_concat")
+
+def sac_kl_methods() -> tuple[str, ...]:
+    """The methods whose agent is SACKL (DGMRL, EPRL, SAC-LSTM, the ablations): those the roofline times."""
+    return tuple(m for m in available_algos() if family_of(load_config(m)).agent_class is SACKL)
 
 
 def _flops(fn: Callable[[], Any]) -> int:
@@ -50,34 +53,29 @@ def sgemm_gflops(n: int = 1024, device: str = "cpu", repeats: int = 5) -> float:
 
 
 def method_agent(method: str, device: torch.device, batch_size: int, prior_members: int):
-    """A SACKL agent of a method's encoder and `sac:` settings (prior on a cached batch) and a batch."""
-    config = load_config(method)
-    encoder = EncoderConfig.from_dict(config["encoder"])
-    cfg = SACKLConfig.from_dict({**config["sac"], "batch_size": batch_size})
-    spec = DEFAULT_SPACE
-    rng = np.random.default_rng(0)
-    prior = (ExpertPrior(spec, 2, EncoderConfig.from_dict(config["prior"]["encoder"]),
-                         PriorConfig(members=prior_members), device) if cfg.use_prior else None)
-    agent = SACKL(spec, 2, encoder, cfg, prior, device)
-    return agent, random_batch(spec, batch_size, rng, device, prior)
+    """The SACKL agent and prior of a method's resolved config (`prior_members` members), and a
+    random batch of `batch_size` with the prior's outputs cached."""
+    config = load_config(method, {"sac": {"batch_size": batch_size}})
+    agent = config_agent(config, DEFAULT_SPACE, device, prior_members)
+    return agent, random_batch(DEFAULT_SPACE, batch_size, np.random.default_rng(0), device, agent.prior)
 
 
-def roofline(methods: tuple[str, ...] = METHODS, device: str = "cpu", batch_size: int = 32,
+def roofline(methods: tuple[str, ...] | None = None, device: str = "cpu", batch_size: int = 32,
              prior_members: int = 5, calls: int = 10, repeats: int = 3) -> dict[str, Any]:
     """Per method: update FLOPs, time and achieved rate (and each as a fraction of the sgemm rate);
-    the same for one prior-fitting step (batch 64, one member) and one acting step (batch 1) of
-    DGMRL's policy and of its K-member prior."""
+    the same for one prior-fitting step (one member, on a batch of `prior.batch_size`) and one
+    acting step (batch 1) of DGMRL's policy and of its K-member prior."""
     dev = resolve_device(device)
     sync = sync_of(dev)
     peak = sgemm_gflops(device=str(dev))
     out: dict[str, Any] = {"device": str(dev), "threads": torch.get_num_threads(), "batch_size": batch_size,
                            "sgemm_gflops": peak, "methods": {}}
-    for method in methods:
+    for method in methods or sac_kl_methods():
         agent, batch = method_agent(method, dev, batch_size, prior_members)
         row = _figures("update", lambda agent=agent, batch=batch: agent.update(batch), calls, repeats, sync)
         row["update_fraction_of_sgemm"] = round(row["update_gflops_achieved"] / peak, 3)
         out["methods"][method] = row
-    agent, batch = method_agent("dgmrl", dev, 64, prior_members)
+    agent, batch = method_agent("dgmrl", dev, prior_config(load_config("dgmrl")).batch_size, prior_members)
     prior = agent.prior
     member = prior.members[0].train().requires_grad_(True)  # SACKL froze the prior
     opt = torch.optim.Adam(member.parameters(), lr=prior.cfg.lr)
@@ -95,11 +93,12 @@ def roofline(methods: tuple[str, ...] = METHODS, device: str = "cpu", batch_size
 
 def main_roofline(args) -> int:
     torch.set_num_threads(args.threads)
-    methods = tuple(args.methods or METHODS)
+    methods = tuple(args.methods or sac_kl_methods())
     for method in methods:
         if method not in available_algos():
             raise UserInputError(f"--methods {method}: unknown method (choose from {', '.join(available_algos())})")
-        if load_config(method)["family"] != "sac_kl":
+        if family_of(load_config(method)).agent_class is not SACKL:
             raise UserInputError(f"--methods {method}: not a sac_kl-family method (ppo and gail update on rollouts)")
-    print(json.dumps(roofline(methods, device=args.device, batch_size=args.batch_size)))
+    print(json.dumps(roofline(methods, device=args.device, batch_size=args.batch_size,
+                              prior_members=args.prior_members, calls=args.calls, repeats=args.repeats)))
     return 0

@@ -22,6 +22,7 @@ from collections import Counter
 import numpy as np
 
 from dgmrl_sumo.envs.driving_env import DrivingEnv
+from dgmrl_sumo.envs.spec import ACTION_DIM
 from dgmrl_sumo.envs.vector import SumoVectorEnv
 
 MAX_RSS_GROWTH = 0.05
@@ -90,7 +91,7 @@ def soak_single(scenario: str, episodes: int, max_steps: int, seed: int = 0) -> 
         env.reset(seed=seed + e)
         terminated = truncated = False
         while not (terminated or truncated):
-            _, _, terminated, truncated, info = env.step(rng.uniform(-1, 1, 2).astype(np.float32))
+            _, _, terminated, truncated, info = env.step(rng.uniform(-1, 1, ACTION_DIM).astype(np.float32))
         meter.count(outcome(info))
     env.close()
     return meter.result()
@@ -107,7 +108,7 @@ def soak_vector(scenario: str, episodes: int, max_steps: int, workers: int, kill
     try:
         venv.reset(seed=seed)
         while meter.done < episodes:
-            _, _, terms, truncs, infos = venv.step(rng.uniform(-1, 1, (workers, 2)))
+            _, _, terms, truncs, infos = venv.step(rng.uniform(-1, 1, (workers, ACTION_DIM)))
             steps += 1
             for i in np.flatnonzero(terms | truncs):
                 meter.count("killed" if infos["worker_restarted"][i] else outcome(infos["infos"][i]))

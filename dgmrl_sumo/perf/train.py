@@ -9,18 +9,17 @@ from pathlib import Path
 
 import torch
 
-from dgmrl_sumo.agents.ppo import PPOAgent
+from dgmrl_sumo.agents.factory import family_of
 from dgmrl_sumo.agents.prior import ExpertPrior
-from dgmrl_sumo.agents.sac_kl import SACKL
 from dgmrl_sumo.core.config import load_config, merge, parse_set
 from dgmrl_sumo.core.device import resolve_device
 from dgmrl_sumo.core.errors import UserInputError
 from dgmrl_sumo.envs.driving_env import DrivingEnv
+from dgmrl_sumo.envs.spec import ACTION_DIM
 from dgmrl_sumo.perf.env import bench_env
 from dgmrl_sumo.perf.roofline import roofline
-from dgmrl_sumo.training.artifacts import prior_config, prior_encoder_config
-from dgmrl_sumo.training.off_policy import Trainer
-from dgmrl_sumo.training.on_policy import PPOTrainer
+from dgmrl_sumo.training.launch import make_trainer
+from dgmrl_sumo.training.prior_pipeline import prior_config, prior_encoder_config
 
 
 @contextlib.contextmanager
@@ -48,7 +47,7 @@ def _untrained_prior(config: dict, run_dir: Path) -> None:
     """Place a randomly initialised prior in the run folder: same compute as a fitted one, no demos."""
 
     env = DrivingEnv(config["scenario"], n_nodes=config["env"]["n_nodes"])
-    prior = ExpertPrior(env.observation_space, 2, prior_encoder_config(config), prior_config(config))
+    prior = ExpertPrior(env.observation_space, ACTION_DIM, prior_encoder_config(config), prior_config(config))
     run_dir.mkdir(parents=True, exist_ok=True)
     prior.save(run_dir / "prior.pt")
 
@@ -57,42 +56,43 @@ def bench_train(scenario: str, algo: str = "dgmrl", steps: int = 300, device: st
                 warmup: int = 64, overrides: dict | None = None) -> dict:
     """End-to-end env steps/s of training with the method's default update schedule.
 
-    sac_kl family: timed from the end of the first update (after `warmup` random steps; with
-    `compile: true` the first update and the first action compile) to the end, over `steps` - 1 steps.
-    ppo family (PPO, GAIL): the whole run of `steps` steps including worker start-up, so give it at
+    Off-policy families (sac_kl): timed from the end of the first update (after `warmup` random
+    steps; with `compile: true` the first update and the first action compile) to the end, over
+    `steps` - 1 steps. On-policy ones (ppo: PPO, GAIL): the whole run of `steps` steps including worker start-up, so give it at
     least one rollout (ppo.rollout_steps, 1024 by default) to include an update.
     """
 
     if steps < 1:
         raise UserInputError(f"--steps: must be >= 1, got {steps}")
     config = load_config(algo, {"scenario": scenario, "device": device, **(overrides or {})})
-    sac_family = config["family"] == "sac_kl"
-    changes = {"log": {"checkpoint_every": 10**9}, "total_steps": steps + (warmup if sac_family else 0),
+    family = family_of(config)
+    off_policy = family.off_policy
+    changes = {"log": {"checkpoint_every": 10**9}, "total_steps": steps + (warmup if off_policy else 0),
                **({"n_envs": n_envs} if n_envs else {})}
-    if sac_family:
-        changes["sac"] = {"warmup_steps": warmup}
+    if off_policy:
+        changes[family.settings.SECTION] = {"warmup_steps": warmup}
     config = merge(config, changes, "bench-train")
     with tempfile.TemporaryDirectory(prefix="dgmrl_bench_") as tmp:
         run_dir = Path(tmp) / "run"
-        if sac_family and config["sac"]["use_prior"]:
+        if family.uses_prior(config):
             _untrained_prior(config, run_dir)
-        trainer = (Trainer if sac_family else PPOTrainer)(config, run_dir, progress=False)
-        with _timed_updates(SACKL if sac_family else PPOAgent, {}) as stats:
+        trainer = make_trainer(config, run_dir, progress=False)
+        with _timed_updates(family.agent_class, {}) as stats:
             start = time.perf_counter()
             trainer.run()
             end = time.perf_counter()
     if "update_s" not in stats:
         raise UserInputError(f"bench-train: no update ran in {steps} steps (a PPO rollout is "
                              f"{config['ppo']['rollout_steps']} steps per env)")
-    timed_from, timed_steps = (stats["first_update_done_at"], steps - 1) if sac_family else (start, steps)
-    # the first sac_kl update also compiles (compile: true): left out where there are others
-    update_s = stats["update_s"][1:] if sac_family and len(stats["update_s"]) > 1 else stats["update_s"]
+    timed_from, timed_steps = (stats["first_update_done_at"], steps - 1) if off_policy else (start, steps)
+    # the first off-policy update also compiles (compile: true): left out where there are others
+    update_s = stats["update_s"][1:] if off_policy and len(stats["update_s"]) > 1 else stats["update_s"]
     return {
         "scenario": scenario, "algo": algo, "device": str(resolve_device(device)), "n_envs": config["n_envs"],
         "torch_threads": config["torch_threads"], "compile": bool(config["compile"]),
         "steps": steps, "env_steps_per_s": round(timed_steps / (end - timed_from), 2),
         "updates_per_s": round(len(update_s) / sum(update_s), 3),
-        "timed": "from the end of the first update" if sac_family else "whole run incl. start-up",
+        "timed": "from the end of the first update" if off_policy else "whole run incl. start-up",
     }
 
 

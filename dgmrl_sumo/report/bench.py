@@ -32,7 +32,7 @@ from dgmrl_sumo.core.files import atomic_write_text, check_writable
 from dgmrl_sumo.core.paths import CHECKPOINTS_DIR, EXPERIMENTS_DIR, PROJECT_ROOT, display
 from dgmrl_sumo.drivers.reference import BENCHMARK_DRIVERS
 from dgmrl_sumo.evaluation.evaluate import evaluate_prior, evaluate_run
-from dgmrl_sumo.evaluation.runs import default_roots, find_runs
+from dgmrl_sumo.evaluation.runs import Unreadable, default_roots, find_runs
 from dgmrl_sumo.evaluation.stats import (
     MIN_SEEDS_FOR_IQM,
     PairedComparison,
@@ -76,9 +76,9 @@ def prior_episodes(episodes: int, workers: int, progress: bool) -> dict[tuple[st
             for s in scenario_names() if (CHECKPOINTS_DIR / s / "prior.pt").is_file()}
 
 
-def _fmt_rate(row: dict | None) -> str:
+def _fmt_rate(row: dict | None, broken: bool = False) -> str:
     if row is None:
-        return "not trained"
+        return "broken (Runs not evaluated)" if broken else "not trained"
     spread = row.get("success_std", math.nan)
     std = "" if math.isnan(spread) else f" ± {spread:.3f}"
     return f"{row['success_rate']:.3f}{std} [{row['ci_low']:.2f}, {row['ci_high']:.2f}]"
@@ -111,11 +111,14 @@ def _iqm_section(rows: list[dict], overall: dict[str, dict]) -> list[str]:
 def format_markdown(rows: list[dict], episodes: int, paired: list[PairedComparison] | None = None, *,
                     overall: dict[str, dict] | None = None, skipped: list[str] | None = None,
                     versus: list[PairedComparison] | None = None,
-                    vs_prior: list[tuple[PairedComparison, float, float]] | None = None) -> str:
+                    vs_prior: list[tuple[PairedComparison, float, float]] | None = None,
+                    csv_path: Path | None = None, broken: set[tuple[str, str]] | None = None) -> str:
     """bench.md: our tables (with reference drivers and not-trained rows), the paired comparisons
     with constant_speed, of DGMRL with EPRL (`versus`) and of each KL run with its prior (`vs_prior`:
     the comparison, the run's and the prior's success rates over the paired seeds), IQMs (`overall`: per method over scenarios), the paper's figures and the
-    runs that could not be evaluated (`skipped`, one line each)."""
+    runs that could not be evaluated (`skipped`, one line each; `broken`: their (method, scenario),
+    whose cells say so unless another seed was evaluated); `csv_path`: the bench.csv it goes with."""
+    broken = broken or set()
     by_key = {(r["method"], r["scenario"]): r for r in rows}
     scenarios = scenario_names()
     lines = [
@@ -133,13 +136,14 @@ def format_markdown(rows: list[dict], episodes: int, paired: list[PairedComparis
     methods = [*BENCHMARK_DRIVERS, PRIOR_ROW, *TABLE1_METHODS]
     not_trained = []
     for m in methods:
-        cells = [_fmt_rate(by_key.get((m, s))) for s in scenarios]
+        cells = [_fmt_rate(by_key.get((m, s)), (m, s) in broken) for s in scenarios]
         seeds = sorted({str(by_key[(m, s)]["seeds"]) for s in scenarios if (m, s) in by_key}) or ["0"]
         lines.append(f"| {ROW_LABELS.get(m, m)} | " + " | ".join(cells) + f" | {'/'.join(seeds)} |")
         for s in scenarios:
-            if (m, s) not in by_key and m in TABLE1_METHODS:
+            if (m, s) not in by_key and (m, s) not in broken and m in TABLE1_METHODS:
                 not_trained.append(f"make train SCEN={s} ALGO={m}")
-    lines += ["", "Collision / timeout rates and mean time to goal are in `results/bench.csv`.", ""]
+    shown_csv = display(csv_path) if csv_path else "results/bench.csv"
+    lines += ["", f"Collision / timeout rates and mean time to goal are in `{shown_csv}`.", ""]
     if paired:
         lines += ["## Paired with constant_speed (same test episodes)", "",
                   "wins: episodes the method succeeds in and constant_speed fails; losses: the reverse; "
@@ -176,7 +180,8 @@ def format_markdown(rows: list[dict], episodes: int, paired: list[PairedComparis
             continue
         lines += [f"## {title}", "", "| variant | " + " | ".join(scen) + " |", "|---|" + "---|" * len(scen)]
         for m, label in table.items():
-            lines.append(f"| {label} | " + " | ".join(_fmt_rate(by_key.get((m, s))) for s in scen) + " |")
+            lines.append(f"| {label} | " + " | ".join(_fmt_rate(by_key.get((m, s)), (m, s) in broken)
+                                                     for s in scen) + " |")
         lines.append("")
     lines += ["## The paper's figures (SMARTS simulator, not ours)", "",
               "Printed in the DGMRL paper, Tables I-III, over 200 test episodes on SMARTS scenarios. "
@@ -197,19 +202,24 @@ def format_markdown(rows: list[dict], episodes: int, paired: list[PairedComparis
     return "\n".join(lines)
 
 
-def write_results(rows: list[dict], out_dir: Path, episodes: int,
-                  paired: list[PairedComparison] | None = None, **sections) -> tuple[Path, Path]:
-    """results/bench.{csv,md}; `sections` go to format_markdown (overall, skipped)."""
-    out_dir.mkdir(parents=True, exist_ok=True)
+def write_table_csv(rows: list[dict], columns: list[str], path: Path) -> None:
+    """A results table as CSV: floats to 4 decimals, NaN as an empty cell."""
     buf = io.StringIO()
-    writer = csv.DictWriter(buf, fieldnames=BENCH_COLUMNS)
+    writer = csv.DictWriter(buf, fieldnames=columns)
     writer.writeheader()
     for r in rows:
         writer.writerow({k: (round(v, 4) if isinstance(v, float) and not math.isnan(v) else
                              ("" if isinstance(v, float) else v)) for k, v in r.items()})
+    atomic_write_text(path, buf.getvalue())
+
+
+def write_results(rows: list[dict], out_dir: Path, episodes: int,
+                  paired: list[PairedComparison] | None = None, **sections) -> tuple[Path, Path]:
+    """results/bench.{csv,md}; `sections` go to format_markdown (overall, skipped)."""
+    out_dir.mkdir(parents=True, exist_ok=True)
     csv_path, md_path = out_dir / "bench.csv", out_dir / "bench.md"
-    atomic_write_text(csv_path, buf.getvalue())
-    atomic_write_text(md_path, format_markdown(rows, episodes, paired, **sections))
+    write_table_csv(rows, BENCH_COLUMNS, csv_path)
+    atomic_write_text(md_path, format_markdown(rows, episodes, paired, csv_path=csv_path, **sections))
     return csv_path, md_path
 
 
@@ -230,12 +240,17 @@ def run_bench(episodes: int = 200, workers: int = 2, roots: list[Path] | None = 
     rows = [aggregate(driver, scenario, [results]) for (driver, scenario), results in reference.items()]
     groups: dict[tuple[str, str], dict[str, list[EpisodeResult]]] = {}  # (method, scenario) -> seed folder -> episodes
     own_priors: dict[tuple[str, str], dict[str, list[EpisodeResult]]] = {}  # the same, of each run's prior.pt
-    skipped = []
-    for ref in find_runs(roots):
+    unreadable: list[Unreadable] = []
+    runs = find_runs(roots, unreadable)
+    skipped = [_skip(u.line()) for u in unreadable]  # named, not left to look "not trained"
+    broken = {(u.method, u.scenario) for u in unreadable if u.method}
+    for ref in runs:
         try:
             results, _ = evaluate_run(ref.path, episodes=episodes, workers=workers, progress=progress)
-        except (UserInputError, WorkerFailed) as exc:  # one broken run must not hide the others
-            skipped.append(_skip(f"{display(ref.path)}: {exc}"))
+        except (UserInputError, WorkerFailed, OSError) as exc:  # one broken run must not hide the others
+            reason = f"cannot be read ({exc.strerror or exc})" if isinstance(exc, OSError) else str(exc)
+            skipped.append(_skip(f"{display(ref.path)}: {reason}"))
+            broken.add((ref.method, ref.scenario))
             continue
         groups.setdefault((ref.method, ref.scenario), {})[ref.seed_name] = results
         prior = ref.path / "prior.pt"
@@ -263,7 +278,7 @@ def run_bench(episodes: int = 200, workers: int = 2, roots: list[Path] | None = 
                  aggregate(PRIOR_ROW, s, list(priors.values()))["success_rate"])
                 for (m, s), priors in sorted(own_priors.items()) if priors]
     csv_path, md_path = write_results(rows, out_dir, episodes, paired, overall=overall, skipped=skipped,
-                                      versus=versus, vs_prior=vs_prior)
+                                      versus=versus, vs_prior=vs_prior, broken=broken)
     if progress:
         print(f"wrote {display(csv_path)} and {display(md_path)}")
     return rows

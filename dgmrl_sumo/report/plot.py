@@ -1,4 +1,5 @@
-"""`make plot`: training curves as the paper's Fig. 5 (success rate over the last 20 episodes)."""
+"""`make plot`: training curves as the paper's Fig. 5 (success rate over the last `log.window` episodes,
+20 by default: training_log.csv's success_rate_20 column, named after that default)."""
 from __future__ import annotations
 
 import sys
@@ -15,7 +16,7 @@ GRID_POINTS = 200
 
 
 def load_curve(log_csv: Path) -> tuple[np.ndarray, np.ndarray]:
-    """(steps, success_rate_20) of a training_log.csv; a file that is not one is a UserInputError."""
+    """(steps, windowed success rate) of a training_log.csv; a file that is not one is a UserInputError."""
     import pandas as pd  # deferred: slow to import, only for plots
 
     try:

@@ -11,9 +11,11 @@ from typing import Any
 from tqdm import tqdm
 
 from dgmrl_sumo.core.errors import WorkerFailed
+from dgmrl_sumo.core.interrupts import block_sigint, sigint_blocked
 from dgmrl_sumo.drivers.base import Policy
 from dgmrl_sumo.drivers.reference import make_reference_policy
 from dgmrl_sumo.envs.driving_env import DrivingEnv
+from dgmrl_sumo.scenarios.catalogue import Scenario
 from dgmrl_sumo.sim.session import STEP_LENGTH_S
 
 
@@ -63,8 +65,8 @@ def run_episode(env, policy, seed: int, on_step=None) -> EpisodeResult:
     success = bool(info.get("is_success", False))
     return EpisodeResult(
         seed=seed, traffic_seed=traffic_seed, success=success, collision=bool(info.get("collision", False)),
-        timeout=bool(truncated and not terminated), ret=total, length=steps,
-        time_to_goal_s=steps * STEP_LENGTH_S if success else float("nan"),
+        timeout=bool(truncated and not terminated), ret=total, length=int(info.get("episode_steps", steps)),
+        time_to_goal_s=info.get("episode_steps", steps) * STEP_LENGTH_S if success else float("nan"),
     )
 
 
@@ -87,6 +89,7 @@ def _make_env_and_policy(scenario: str, policy_spec, env_kwargs: dict):
 def _init_worker(scenario: str, policy_spec, env_kwargs: dict) -> None:
     """Pool initializer. It never raises: a failure is kept and raised by the worker's first episode,
     so that it reaches the parent (an initializer that raises only prints a traceback in the worker)."""
+    block_sigint()  # also where the forkserver predates sigint_blocked: Ctrl-C is the parent's to handle
     import torch  # deferred: a pool of reference drivers needs no torch until here
 
     torch.set_num_threads(1)
@@ -102,9 +105,10 @@ def _episode_in_worker(seed: int) -> EpisodeResult:
     return run_episode(_WORKER["env"], _WORKER["policy"], seed)
 
 
-def iter_episodes(scenario: str, policy_spec, seeds: list[int], workers: int = 2,
+def iter_episodes(scenario: str | Scenario, policy_spec, seeds: list[int], workers: int = 2,
                   env_kwargs: dict | None = None) -> Iterator[EpisodeResult]:
     """Episodes of `policy_spec` for each seed, in seed order; each episode depends only on its seed.
+    `scenario`: a catalogue name, or a Scenario (one a distribution shift made).
 
     The policy and env are built here at once, so a bad checkpoint or option fails before any
     episode (or progress bar); a worker that cannot start fails the iteration with its error, and
@@ -121,13 +125,15 @@ def iter_episodes(scenario: str, policy_spec, seeds: list[int], workers: int = 2
     return _episodes_in_workers(scenario, policy_spec, seeds, workers, env_kwargs)
 
 
-def _episodes_in_workers(scenario: str, policy_spec, seeds: list[int], workers: int,
+def _episodes_in_workers(scenario: str | Scenario, policy_spec, seeds: list[int], workers: int,
                          env_kwargs: dict) -> Iterator[EpisodeResult]:
     pool = ProcessPoolExecutor(workers, mp_context=mp.get_context("forkserver"), initializer=_init_worker,
                                initargs=(scenario, policy_spec, env_kwargs))
     try:
-        yield from pool.map(_episode_in_worker, seeds)
+        with sigint_blocked():  # map starts the workers: on Ctrl-C they finish their episode and shut down
+            results = pool.map(_episode_in_worker, seeds)
+        yield from results
     except BrokenProcessPool:
-        raise WorkerFailed(f"{scenario}: an episode worker process died (killed, or SUMO crashed)") from None
+        raise WorkerFailed(f"{getattr(scenario, 'name', scenario)}: an episode worker process died (killed, or SUMO crashed)") from None
     finally:
         pool.shutdown(wait=True, cancel_futures=True)

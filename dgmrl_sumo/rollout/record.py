@@ -12,7 +12,7 @@ from dgmrl_sumo.buffers.demos import LABELLED, save_demos
 from dgmrl_sumo.core.errors import UserInputError
 from dgmrl_sumo.drivers.reference import make_reference_policy
 from dgmrl_sumo.envs.driving_env import DrivingEnv
-from dgmrl_sumo.envs.spec import newest_frames
+from dgmrl_sumo.envs.spec import ACTION_DIM, newest_frames
 from dgmrl_sumo.rollout.episodes import run_episode
 
 
@@ -66,7 +66,7 @@ def _record_episodes(env, driver, seeds: list[int], label_of, progress: bool, de
             for k, v in newest_frames(obs).items():
                 steps[k].append(v)
             label = label_of(info)
-            steps["actions"].append(np.zeros(2, np.float32) if label is None else label)
+            steps["actions"].append(np.zeros(ACTION_DIM, np.float32) if label is None else label)
             steps[LABELLED].append(label is not None)
 
         results.append(run_episode(env, driver, seed, on_step=on_step))
@@ -108,7 +108,7 @@ class ExpertPusher:
         elif self.left == 1:
             self.env.push(None)
         self.left = max(self.left - 1, 0)
-        return np.zeros(2, dtype=np.float32)  # ignored: SUMO (or the push) drives
+        return np.zeros(ACTION_DIM, dtype=np.float32)  # ignored: SUMO (or the push) drives
 
 
 def record_pushed(scenario: str, sigma: float, seeds: list[int], env_kwargs: dict | None = None,

@@ -12,7 +12,9 @@ from dgmrl_sumo.core.yamlfile import read_yaml
 from dgmrl_sumo.scenarios import validation
 
 DENSITIES = ("low", "medium", "high")
-SPLITS = ("train", "test")
+SPLITS = ("train", "val", "test")
+#: splits a catalogue entry must give (val is optional: without it, validation-based selection is refused)
+REQUIRED_SPLITS = ("train", "test")
 
 
 @dataclass(frozen=True)
@@ -46,8 +48,10 @@ class Scenario:
         return self.traffic[d]
 
     def seed_range(self, split: str) -> tuple[int, int]:
-        if split not in self.seeds:
+        if split not in SPLITS:
             raise UserInputError(f"split: unknown value {split!r} (choose from {', '.join(SPLITS)})")
+        if split not in self.seeds:
+            raise UserInputError(f"{self.name}: the catalogue gives no {split} seed range (add seeds.{split}: [lo, hi])")
         return self.seeds[split]
 
     def replace(self, **changes: Any) -> Scenario:
@@ -124,12 +128,16 @@ def parse_entry(name: str, raw: Any, source: str, base: Path = PROJECT_ROOT) -> 
         raise UserInputError(f"{where}.goal.edge: {goal['edge']!r} is not on the ego's route")
     max_steps = int(_number(raw["max_steps"], f"{where}.max_steps", integer=True, minimum=1))
     seeds = raw["seeds"]
-    if not isinstance(seeds, dict) or set(seeds) != set(SPLITS):
-        raise UserInputError(f"{where}.seeds: must be {{train: [lo, hi], test: [lo, hi]}}")
-    seed_ranges = {s: _pair(seeds[s], f"{where}.seeds.{s}", integer=True) for s in SPLITS}
-    tr, te = seed_ranges["train"], seed_ranges["test"]
-    if tr[0] < te[1] and te[0] < tr[1]:
-        raise UserInputError(f"{where}.seeds: train {list(tr)} and test {list(te)} overlap: test traffic must be held out")
+    if not isinstance(seeds, dict) or not set(REQUIRED_SPLITS) <= set(seeds) <= set(SPLITS):
+        raise UserInputError(f"{where}.seeds: must be {{train: [lo, hi], val: [lo, hi], test: [lo, hi]}} (val optional)")
+    seed_ranges = {s: _pair(seeds[s], f"{where}.seeds.{s}", integer=True) for s in SPLITS if s in seeds}
+    names = list(seed_ranges)
+    for i, a in enumerate(names):
+        for b in names[i + 1:]:
+            (lo_a, hi_a), (lo_b, hi_b) = seed_ranges[a], seed_ranges[b]
+            if lo_a < hi_b and lo_b < hi_a:
+                raise UserInputError(f"{where}.seeds: {a} {list(seed_ranges[a])} and {b} {list(seed_ranges[b])} "
+                                     "overlap: validation and test traffic must be held out")
     return Scenario(
         name=name,
         description=str(raw.get("description", "")),

@@ -7,15 +7,23 @@ from collections.abc import Callable, Iterable
 from pathlib import Path
 
 from dgmrl_sumo.core.errors import UserInputError
+from dgmrl_sumo.core.yamlfile import read_yaml
 from dgmrl_sumo.scenarios import catalogue, validation
+from dgmrl_sumo.scenarios.shifts import load_shifts
 from dgmrl_sumo.scenarios.validation import NetInfo
 from dgmrl_sumo.scenarios.validation.xml_reader import open_checked, show_path
 
 
 def _validate_yaml(path: str | os.PathLike) -> None:
-    """A scenario catalogue: cheap file checks first (size, binary), then the catalogue's own."""
+    """A scenario catalogue or a shift file (top-level key shifts): cheap file checks first (size,
+    binary), then the file's own."""
     open_checked(path, show_path(path))[0].close()
-    catalogue.validate_catalogue_file(Path(path).resolve())  # it takes relative paths from the project root
+    resolved = Path(path).resolve()  # they take relative paths from the project root
+    raw = read_yaml(resolved)
+    if isinstance(raw, dict) and "shifts" in raw:
+        load_shifts(resolved)
+    else:
+        catalogue.validate_catalogue_file(resolved)
 
 
 def _kind(path: str) -> str:

@@ -1,8 +1,14 @@
 """The run machinery every training family shares (BaseTrainer) and the run folder's training log.
 
-Run folder (README, "Use"): config.yaml (resolved), training_log.csv, TensorBoard events,
-checkpoints/last.pt and checkpoints/best.pt (best by the mean return of the last `log.window`
-episodes, as the paper), prior.pt (the frozen expert prior the run used).
+Run folder (docs/training.md, "The run folder"): config.yaml (resolved), training_log.csv, TensorBoard events,
+checkpoints/last.pt and checkpoints/best.pt, prior.pt (the frozen expert prior the run used).
+best.pt is chosen by `select.rule`: `train_window`, the paper's rule (the best mean return of the
+last `log.window` training episodes), or `validation` (training.validation: periodic
+deterministic episodes on the scenario's val seeds, kept in evaluations.csv).
+
+Steps count 0.1 s simulation steps whatever the decision interval: with `env.action_repeat` k a
+vector step of n envs adds n * k (total_steps, warm-up, checkpoint and evaluation intervals are
+all in simulation steps; learner updates are per decision).
 
 Resume restores networks, optimisers, alpha, the replay buffer, counters and every RNG, and puts
 each env back into its episode in progress by replaying that episode's seed and actions (the env
@@ -10,7 +16,7 @@ is deterministic), so a resumed run continues exactly as if it had never stopped
 
 BaseTrainer holds what every family shares (run folder, seeding, the vector env, training_log.csv,
 TensorBoard, episode bookkeeping, checkpoints of counters + RNGs + env replay state, best.pt);
-training.off_policy.Trainer (sac_kl) and training.on_policy.PPOTrainer (ppo, gail) add their agent
+training.off_policy.SACKLTrainer (sac_kl) and training.on_policy.PPOTrainer (ppo, gail) add their agent
 and their training loop; training.launch turns `train` arguments into a run.
 """
 from __future__ import annotations
@@ -21,6 +27,7 @@ import json
 import random
 import time
 from collections import deque
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -31,16 +38,36 @@ from tqdm import tqdm
 from dgmrl_sumo.agents.common import atomic_torch_save, load_checkpoint
 from dgmrl_sumo.agents.factory import obs_keys_of
 from dgmrl_sumo.core.config import dump_config
+from dgmrl_sumo.core.config_section import ConfigSection
 from dgmrl_sumo.core.device import resolve_device, seed_everything
 from dgmrl_sumo.core.errors import UserInputError
 from dgmrl_sumo.core.files import atomic_write_text
 from dgmrl_sumo.core.paths import PROJECT_ROOT, display
-from dgmrl_sumo.envs.spec import env_kwargs_of
+from dgmrl_sumo.envs.spec import ACTION_DIM, decision_kwargs_of, env_kwargs_of
 from dgmrl_sumo.envs.vector import SumoVectorEnv
-from dgmrl_sumo.observe.graph import FEATURE_MAX_SPEED, SPEED_FEATURE
 from dgmrl_sumo.training.resume_point import RESUME_POINT_FILE
+from dgmrl_sumo.training.validation import SelectConfig, Validator
 
-LOG_COLUMNS = ["step", "episode", "return", "success", "success_rate_20", "length", "wall_s", "collision"]
+#: training_log.csv's success rate over the last `log.window` episodes; the design document names the
+#: column after the default window of 20, and the name stays whatever the window
+WINDOW_SUCCESS_RATE = "success_rate_20"
+LOG_COLUMNS = ["step", "episode", "return", "success", WINDOW_SUCCESS_RATE, "length", "wall_s", "collision"]
+
+
+@dataclass
+class LogConfig(ConfigSection):
+    """The `log:` block (experiments/defaults.yaml documents each key)."""
+
+    SECTION = "log"
+
+    window: int = 20
+    checkpoint_every: int = 5000
+
+    def __post_init__(self) -> None:
+        for name in ("window", "checkpoint_every"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise UserInputError(f"log.{name}: must be an integer >= 1, got {value!r}")
 
 
 def default_run_dir(config: dict) -> Path:
@@ -85,6 +112,8 @@ class BaseTrainer:
         self.progress = progress
         self.resume = resume
         self.device = resolve_device(config["device"])
+        self.log_cfg = LogConfig.from_dict(config["log"])
+        self.sim_steps_per_decision = int(config["env"].get("action_repeat") or 1)
 
     # --- hooks ----------------------------------------------------------------------------------
     def _build(self) -> None:
@@ -102,10 +131,11 @@ class BaseTrainer:
     # --- set-up -------------------------------------------------------------------------------
     def _make_env(self):
         c = self.config
-        env_kwargs = {"scenario": c["scenario"], "split": "train", "obs_keys": obs_keys_of(c), **env_kwargs_of(c)}
+        env_kwargs = {"scenario": c["scenario"], "split": "train", "obs_keys": obs_keys_of(c), **env_kwargs_of(c),
+                      **decision_kwargs_of(c)}
         if c["env"].get("max_steps"):
             env_kwargs["max_steps"] = c["env"]["max_steps"]
-        return SumoVectorEnv(env_kwargs, c["n_envs"])
+        return SumoVectorEnv(env_kwargs, c["n_envs"], speed_bonus=float(c["env"]["speed_bonus"]))
 
     def _setup(self) -> None:
         c = self.config
@@ -127,8 +157,11 @@ class BaseTrainer:
         self.step = 0
         self.episodes = 0
         self.best_score = -float("inf")
-        self.recent = deque(maxlen=c["log"]["window"])  # (return, success) of the last episodes
+        self.recent = deque(maxlen=self.log_cfg.window)  # (return, success) of the last episodes
         self.wall_offset = 0.0
+        selection = SelectConfig.from_dict(c.get("select"))  # absent in the config.yaml of runs from before it
+        self.validator = Validator(c, obs_keys_of(c)) if selection.rule == "validation" else None
+        self.next_eval = 0  # validation: the step of the next evaluation (0: the starting policy)
         n = c["n_envs"]
         self.ep_return = np.zeros(n)
         self.ep_length = np.zeros(n, dtype=np.int64)
@@ -143,7 +176,7 @@ class BaseTrainer:
             obs, info = self.venv.reset(seed=c["seed"])
             self.ep_seed = [ri["episode_seed"] for ri in info["reset_info"]]
             self.obs = obs
-        every = c["log"]["checkpoint_every"]
+        every = self.log_cfg.checkpoint_every
         self.next_ckpt = (self.step // every + 1) * every
         from torch.utils.tensorboard import SummaryWriter  # deferred: tensorboard is slow to import
 
@@ -169,8 +202,10 @@ class BaseTrainer:
             "ep_seed": list(self.ep_seed),
             # tensors, not numpy: an empty numpy array pickles a `bytes` global that weights_only
             # loading refuses (a run that stops right after an episode ended has one)
-            "ep_actions": [torch.from_numpy(np.array(a, dtype=np.float32).reshape(-1, 2)) for a in self.ep_actions],
+            "ep_actions": [torch.from_numpy(np.array(a, dtype=np.float32).reshape(-1, ACTION_DIM)) for a in self.ep_actions],
             "log_rows": self.log.rows,
+            "evaluations": list(self.validator.history) if self.validator else [],
+            "next_eval": self.next_eval,
         }
         return state
 
@@ -190,7 +225,7 @@ class BaseTrainer:
         """last.pt every log.checkpoint_every env steps."""
         if self.step >= self.next_ckpt:
             self.save_checkpoint()
-            self.next_ckpt += self.config["log"]["checkpoint_every"]
+            self.next_ckpt += self.log_cfg.checkpoint_every
 
     def _load_checkpoint(self) -> None:
         path = self.ckpt_dir / "last.pt"
@@ -214,17 +249,13 @@ class BaseTrainer:
         self.ep_seed = list(ck["ep_seed"])
         self.ep_actions = [list(np.asarray(a, dtype=np.float32)) for a in ck["ep_actions"]]
         self.log = TrainingLog(self.run_dir / "training_log.csv", ck["log_rows"])
+        if self.validator is not None:
+            self.validator.history = [dict(r) for r in ck.get("evaluations", [])]
+            self.next_eval = int(ck.get("next_eval", 0))
+            self.validator.write(self.run_dir / "evaluations.csv")
         self.obs, _ = self.venv.replay(self.ep_seed, self.ep_actions)
 
     # --- per-step bookkeeping -------------------------------------------------------------------
-    def shaped_rewards(self, next_obs: dict, rewards: np.ndarray) -> np.ndarray:
-        """The env's rewards plus env.speed_bonus x ego speed / 10 m/s (the EPRL baselines' shaping)."""
-        bonus = float(self.config["env"]["speed_bonus"])
-        if not bonus:
-            return rewards
-        speed = next_obs["node_features"][:, -1, 0, SPEED_FEATURE] * FEATURE_MAX_SPEED
-        return rewards + bonus * speed / 10.0
-
     @staticmethod
     def final_observations(next_obs: dict, done: np.ndarray, infos: dict) -> dict:
         """next_obs with the rows of finished episodes replaced by their last observation."""
@@ -238,7 +269,7 @@ class BaseTrainer:
                      next_obs: dict, bar) -> None:
         """Counters, episode returns/lengths/actions, finished episodes, then obs <- next_obs."""
         n = self.config["n_envs"]
-        self.step += n
+        self.step += n * self.sim_steps_per_decision
         self.ep_return += rewards
         self.ep_length += 1
         for i in range(n):
@@ -248,14 +279,15 @@ class BaseTrainer:
             self.ep_seed[i] = infos["infos"][i]["reset_info"]["episode_seed"]
         self.obs = next_obs
         if bar is not None:
-            bar.update(n)
+            bar.update(n * self.sim_steps_per_decision)
 
     def learner_acts_from(self) -> int:
         """The env step from which actions come from the learner (not random warm-up)."""
         return 0
 
     def _window_is_the_learners(self) -> bool:
-        """best.pt is judged only on a full window of episodes driven by the learner from their start."""
+        """best.pt is judged only on a full window of episodes driven by the learner from their start
+        (lengths and steps are simulation steps)."""
         window = self.recent.maxlen
         rows = self.log.rows[-window:]
         start, n = self.learner_acts_from(), self.config["n_envs"]
@@ -277,8 +309,8 @@ class BaseTrainer:
         self.recent.append((float(self.ep_return[i]), success))
         return {
             "step": self.step, "episode": self.episodes, "return": round(float(self.ep_return[i]), 4),
-            "success": int(success), "success_rate_20": round(float(np.mean([s for _, s in self.recent])), 4),
-            "length": int(self.ep_length[i]), "wall_s": round(self.wall_offset + time.perf_counter() - self.t0, 2),
+            "success": int(success), WINDOW_SUCCESS_RATE: round(float(np.mean([s for _, s in self.recent])), 4),
+            "length": int(info.get("episode_steps", self.ep_length[i])), "wall_s": round(self.wall_offset + time.perf_counter() - self.t0, 2),
             "collision": int(bool(info.get("collision", False))),
         }
 
@@ -286,16 +318,30 @@ class BaseTrainer:
         """The row to training_log.csv, TensorBoard and the progress bar."""
         self.log.add(row)
         self.writer.add_scalar("episode/return", row["return"], self.step)
-        self.writer.add_scalar("episode/success_rate_20", row["success_rate_20"], self.step)
+        self.writer.add_scalar(f"episode/{WINDOW_SUCCESS_RATE}", row[WINDOW_SUCCESS_RATE], self.step)
         self.writer.add_scalar("episode/length", row["length"], self.step)
         if bar is not None:
-            bar.set_postfix(ep=self.episodes, success20=f"{row['success_rate_20']:.2f}")
+            bar.set_postfix({"ep": self.episodes, f"success{self.log_cfg.window}": f"{row[WINDOW_SUCCESS_RATE]:.2f}"})
+
+    def _maybe_validate(self) -> None:
+        """select.rule validation: evaluate the policy when an evaluation is due; best.pt follows the best."""
+        if self.validator is None or self.step < self.next_eval:
+            return
+        row, is_best = self.validator.evaluate(self.agent, self.step)
+        self.validator.write(self.run_dir / "evaluations.csv")
+        self.writer.add_scalar("validation/success_rate", row["success_rate"], self.step)
+        if is_best:
+            self.best_score = row["success_rate"]
+            self.save_checkpoint("best.pt", include_buffer=False)
+        self.next_eval = self.validator.next_step(self.step + 1)
 
     def _maybe_save_best(self) -> None:
         """best.pt: the paper's rule, the best mean return over a full window of the learner's
         episodes; of equal windows the latest. The sparse return saturates (20 successes in 20
         episodes is the most a window can hold): keeping the first such window would pick a policy
         just after the warm-up and ignore everything learnt after it."""
+        if self.validator is not None:
+            return
         score = float(np.mean([r for r, _ in self.recent]))
         if self._window_is_the_learners() and score >= self.best_score:
             self.best_score = score
@@ -311,7 +357,11 @@ class BaseTrainer:
         bar = tqdm(total=total, initial=min(self.step, total), desc=f"{c['method']} {c['scenario']}",
                    unit="step", disable=not self.progress, dynamic_ncols=True)
         try:
+            self._maybe_validate()  # the starting policy is a candidate too
             self._loop(total, bar)
+            if self.validator is not None and self.validator.history[-1]["step"] != self.step:
+                self.next_eval = self.step  # and the final one
+                self._maybe_validate()
             self.save_checkpoint()
         finally:
             bar.close()
@@ -319,4 +369,4 @@ class BaseTrainer:
             self.venv.close()
         rate = float(np.mean([s for _, s in self.recent])) if self.recent else float("nan")
         return {"run_dir": str(self.run_dir), "steps": self.step, "episodes": self.episodes,
-                "success_rate_20": rate, "wall_s": self.wall_offset + time.perf_counter() - self.t0}
+                WINDOW_SUCCESS_RATE: rate, "wall_s": self.wall_offset + time.perf_counter() - self.t0}

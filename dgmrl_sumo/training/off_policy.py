@@ -1,30 +1,37 @@
-"""The off-policy trainer: DGMRL, EPRL and SAC (family sac_kl) on a replay buffer."""
+"""The off-policy trainer of the sac_kl family (DGMRL, EPRL, SAC-LSTM) on a replay buffer."""
 from __future__ import annotations
 
 import shutil
 from typing import Any
 
 import numpy as np
+from tqdm import tqdm
 
 from dgmrl_sumo.agents.factory import build_agent
 from dgmrl_sumo.agents.prior import ExpertPrior
+from dgmrl_sumo.agents.sac_kl import SACKLConfig
 from dgmrl_sumo.buffers.replay import ReplayBuffer
-from dgmrl_sumo.training.artifacts import ensure_prior
+from dgmrl_sumo.envs.spec import ACTION_DIM
 from dgmrl_sumo.training.base import BaseTrainer
+from dgmrl_sumo.training.prior_pipeline import ensure_prior
 
 
-class Trainer(BaseTrainer):
-    """One training run of the sac_kl family."""
+class SACKLTrainer(BaseTrainer):
+    """One training run of the sac_kl family (its `sac:` block is ``self.sac``)."""
 
     RESUME_KEY = "buffer"
 
+    def __init__(self, config: dict, *args, **kwargs) -> None:
+        super().__init__(config, *args, **kwargs)
+        self.sac = SACKLConfig.from_dict(config["sac"], seed=int(config["seed"]))
+
     def learner_acts_from(self) -> int:
-        return int(self.config["sac"]["warmup_steps"])
+        return int(self.sac.warmup_steps)
 
     def _build(self) -> None:
         c = self.config
         prior = None
-        if c["sac"]["use_prior"]:
+        if self.sac.use_prior:
             run_prior = self.run_dir / "prior.pt"
             if run_prior.is_file():
                 prior = ExpertPrior.load(run_prior, device=self.device)
@@ -36,7 +43,7 @@ class Trainer(BaseTrainer):
             self.agent.compile()
         extras = self.agent.buffer_extras()
         # the frozen prior's mean/std per frame, computed by the buffer in batched chunks
-        self.buffer = ReplayBuffer(c["sac"]["buffer_size"], self.venv.single_observation_space, 2,
+        self.buffer = ReplayBuffer(self.sac.buffer_size, self.venv.single_observation_space, ACTION_DIM,
                                    n_envs=c["n_envs"], extras=extras,
                                    extras_fn=self.agent.prior_stats if extras else None)
 
@@ -51,17 +58,28 @@ class Trainer(BaseTrainer):
         self.buffer.load_state_dict(ck["buffer"])
 
     def _actions(self) -> np.ndarray:
-        if self.step < self.config["sac"]["warmup_steps"]:
-            return self.rng.uniform(-1.0, 1.0, (self.config["n_envs"], 2)).astype(np.float32)
+        """The learner's sampled actions; during the warm-up uniform random ones (EPRL) or, with
+        sac.warmup_policy prior, samples of the expert prior (IBRL-style: the buffer starts with
+        the prior's driving, its stops included, instead of random crashes)."""
+        if self.step < self.sac.warmup_steps:
+            if self.sac.warmup_policy == "prior":
+                return self.agent.prior.act(self.obs, deterministic=False, generator=self.agent.generator)
+            return self.rng.uniform(-1.0, 1.0, (self.config["n_envs"], ACTION_DIM)).astype(np.float32)
         return self.agent.act(self.obs, deterministic=False)
 
     def _learn(self, n_env_steps: int) -> dict[str, float]:
-        c = self.config["sac"]
-        if self.step < c["warmup_steps"] or len(self.buffer) < c["batch_size"]:
+        sac = self.sac
+        if self.step < sac.warmup_steps or len(self.buffer) < sac.batch_size:
             return {}
         losses: dict[str, float] = {}
-        for _ in range(int(c["updates_per_step"]) * n_env_steps):
-            losses = self.agent.update(self.buffer.sample(c["batch_size"], self.rng))
+        if self.agent.n_updates == 0:  # the warm-up's end: start the actor at the prior (sac.pretrain_updates)
+            for _ in tqdm(range(int(sac.pretrain_updates)), desc="actor imitates the prior",
+                          disable=not self.progress, leave=False):
+                losses = self.agent.update(self.buffer.sample(sac.batch_size, self.rng), imitate_prior=True)
+            if sac.pretrain_updates:
+                self.next_eval = min(self.next_eval, self.step)  # validation: the pre-trained actor is a candidate
+        for _ in range(int(sac.updates_per_step) * n_env_steps):
+            losses = self.agent.update(self.buffer.sample(sac.batch_size, self.rng))
         return losses
 
     def _loop(self, total: int, bar) -> None:
@@ -72,11 +90,11 @@ class Trainer(BaseTrainer):
             self.venv.step_async(actions)
             losses = self._learn(n) or losses  # the workers step SUMO meanwhile
             next_obs, rewards, terms, truncs, infos = self.venv.step_wait()
-            rewards = self.shaped_rewards(next_obs, rewards)
             done = terms | truncs
-            real_next = self.final_observations(next_obs, done, infos)
+            real_next = self.final_observations(next_obs, done, infos)  # rewards: shaped by the env (speed bonus)
             self.buffer.add(self.obs, actions, rewards, real_next, terms, truncs)
             self._record_step(actions, rewards, done, infos, next_obs, bar)
+            self._maybe_validate()
             if losses and self.step % 1000 < n:
                 for k, v in losses.items():
                     self.writer.add_scalar(f"train/{k}", v, self.step)

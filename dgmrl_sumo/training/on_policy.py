@@ -6,9 +6,10 @@ with counters, RNGs and the env replay state) and adds its loop: collect `ppo.ro
 steps per env with the current policy, then one PPO update (GAIL: first the discriminator update,
 then its rewards replace the env's; see dgmrl_sumo.agents.gail).
 
-Rewards. PPO learns from the env reward plus the speed bonus (env.speed_bonus x speed / 10 m/s);
-GAIL from r_D + speed bonus + gail.env_reward_coef x env reward (coef 0: pure imitation).
-training_log.csv always records the env reward plus the speed bonus, as for every method.
+Rewards. PPO learns from the env reward plus the speed bonus (env.speed_bonus x speed / 10 m/s, added
+by the env workers: envs.wrappers.SpeedBonus); GAIL from r_D + speed bonus + gail.env_reward_coef x
+env reward (coef 0: pure imitation). training_log.csv always records the env reward plus the speed
+bonus, as for every method.
 
 Checkpoints. The periodic last.pt is written right after an update (the rollout is empty then);
 the final last.pt also holds the rollout in progress, so a resumed run continues mid-rollout exactly.
@@ -24,13 +25,13 @@ import numpy as np
 import torch
 
 from dgmrl_sumo.agents.common import obs_spec
+from dgmrl_sumo.agents.factory import build_agent
 from dgmrl_sumo.agents.gail import GAILConfig, GAILDiscriminator
-from dgmrl_sumo.agents.ppo import build_ppo_agent
 from dgmrl_sumo.buffers.demos import load_demos
-from dgmrl_sumo.buffers.rollout import RolloutBuffer, compute_gae
-from dgmrl_sumo.envs.spec import env_kwargs_of
+from dgmrl_sumo.buffers.ppo_rollout import RolloutBuffer, compute_gae
+from dgmrl_sumo.envs.spec import ACTION_DIM, env_kwargs_of
 from dgmrl_sumo.models import EncoderConfig
-from dgmrl_sumo.training import artifacts
+from dgmrl_sumo.training import prior_pipeline
 from dgmrl_sumo.training.base import BaseTrainer
 
 DEMOS_FILE = "demos_expert.npz"
@@ -44,22 +45,22 @@ class PPOTrainer(BaseTrainer):
     def _build(self) -> None:
         c = self.config
         space = self.venv.single_observation_space
-        self.agent = build_ppo_agent(c, space, self.device)
-        self.gail = self._build_gail(space) if c["gail"]["enabled"] else None
+        self.agent = build_agent(c, space, None, self.device)
+        gail_cfg = GAILConfig.from_dict(c["gail"], seed=int(c["seed"]))
+        self.gail = self._build_gail(space, gail_cfg) if gail_cfg.enabled else None
         keys = set(self.agent.obs_keys) | (set(self.gail.obs_keys) if self.gail else set())
         self.rollout = RolloutBuffer(self.agent.cfg.rollout_steps, c["n_envs"], obs_spec(space),
-                                     tuple(sorted(keys)), 2)
+                                     tuple(sorted(keys)), ACTION_DIM)
 
-    def _build_gail(self, space):
+    def _build_gail(self, space, cfg: GAILConfig):
         c = self.config
-        cfg = GAILConfig.from_dict(c["gail"], seed=int(c["seed"]))
         run_demos = self.run_dir / DEMOS_FILE
         if not run_demos.is_file():
-            with artifacts.scenario_lock(c["scenario"]):
-                path = artifacts.ensure_demos(c["scenario"], cfg.demo_episodes, env_kwargs_of(c), seed=c["seed"],
-                                              progress=self.progress)
+            with prior_pipeline.scenario_lock(c["scenario"]):
+                path = prior_pipeline.ensure_demos(c["scenario"], cfg.demo_episodes, env_kwargs_of(c),
+                                                   seed=c["seed"], progress=self.progress)
             shutil.copyfile(path, run_demos)
-        disc = GAILDiscriminator(space, 2, EncoderConfig.from_dict(c["encoder"]), cfg, device=self.device)
+        disc = GAILDiscriminator(space, ACTION_DIM, EncoderConfig.from_dict(c["encoder"]), cfg, device=self.device)
         data = load_demos(run_demos, episodes=cfg.demo_episodes)
         disc.set_expert({k: data[k] for k in (*disc.obs_keys, "actions")})
         return disc
@@ -87,8 +88,8 @@ class PPOTrainer(BaseTrainer):
             raw, log_probs, values = self.agent.sample(self.obs)
             actions = np.clip(raw, -1.0, 1.0)
             self.venv.step_async(actions)
-            next_obs, env_rewards, terms, truncs, infos = self.venv.step_wait()
-            rewards = self.shaped_rewards(next_obs, env_rewards)
+            next_obs, rewards, terms, truncs, infos = self.venv.step_wait()
+            env_rewards = task_rewards(rewards, infos)
             final_values = np.zeros(n, np.float32)
             cut = truncs & ~terms
             if cut.any():  # a time-out (or a restarted worker) bootstraps from its last observation
@@ -124,3 +125,8 @@ class PPOTrainer(BaseTrainer):
         for k, v in stats.items():
             self.writer.add_scalar(f"train/{k}", v, self.step)
         r.reset()
+
+
+def task_rewards(rewards: np.ndarray, infos: dict) -> np.ndarray:
+    """The env's own rewards of a vector step: without the speed bonus (SpeedBonus's info["task_reward"])."""
+    return np.array([info.get("task_reward", r) for r, info in zip(rewards, infos["infos"])], np.float32)

@@ -14,7 +14,7 @@ resources:
   memory_gb: 2                  # ~1 GB of replay buffer at 50k transitions
 retries: 3
 set:                            # torch_threads is left to the runner: the machine's CPUs / --parallel
-  compile: true                 # 5-15% more env steps/s for the STC-DGNN methods (BENCHMARKS.md); runs from
+  compile: true                 # 5-15% more env steps/s for the STC-DGNN methods (docs/benchmarks.md); runs from
                                 # before it (left_turn dgmrl and eprl, roundabout_hard eprl) ran without
 overrides: {}
 grid:

@@ -14,7 +14,7 @@ resources:                      # what one run needs; the Ray backend places run
   memory_gb: 6                  # the replay buffer dominates: ~4 GB at 200k transitions
 retries: 3                      # Ray: reruns of a run whose worker or node dies (it resumes from last.pt)
 set: {}                         # config overrides for every run (keys of experiments/defaults.yaml)
-overrides: {}                   # per method, e.g. {eprl: {sac.lr: 1.0e-4}} as nested mappings
+overrides: {}                   # per method, e.g. {eprl: {sac.lr: 1.0e-4}}: keys dotted as --set takes them, or nested
 grid:                           # runs: every method x scenario x seed of each entry
   - methods: [gail, ppo, sac_lstm, eprl, dgmrl]
     scenarios: [left_turn, roundabout_easy, roundabout_medium, roundabout_hard]

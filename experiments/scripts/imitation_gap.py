@@ -23,7 +23,7 @@ from dgmrl_sumo.agents.prior import ExpertPrior
 from dgmrl_sumo.buffers.demos import load_demos
 from dgmrl_sumo.drivers.learned import load_policy
 from dgmrl_sumo.observe.graph import FEATURE_MAX_SPEED, SPEED_FEATURE
-from dgmrl_sumo.training.artifacts import demos_path
+from dgmrl_sumo.training.prior_pipeline import demos_path
 
 
 def state_kinds(data: dict) -> dict[str, np.ndarray]:

@@ -1,4 +1,4 @@
-"""The prior probes of BENCHMARKS.md ("Learning quality"): which demonstrations make a prior drive well.
+"""The prior probes of docs/notebook/2026-12-15-expert-prior.md: which demonstrations make a prior drive well.
 
     # one row: expert demos (+ pushed-expert episodes) -> prior -> DAgger rounds, each scored closed-loop
     .venv/bin/python experiments/scripts/prior_probe.py probe --scenario left_turn --out runs/probes/G \
@@ -27,7 +27,7 @@ from dgmrl_sumo.envs.spec import OBS_DEFAULTS
 from dgmrl_sumo.models import EncoderConfig
 from dgmrl_sumo.rollout.episodes import drive_episodes, iter_episodes
 from dgmrl_sumo.rollout.record import PolicyBehaviour, record_demos, record_labelled, record_pushed
-from dgmrl_sumo.training.artifacts import DAGGER_SEED_BASE
+from dgmrl_sumo.training.prior_pipeline import DAGGER_SEED_BASE
 
 
 def rates(results) -> tuple[float, float]:

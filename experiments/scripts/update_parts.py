@@ -1,4 +1,4 @@
-"""Where a DGMRL update's time goes (BENCHMARKS.md, "Learner roofline"): each part timed alone.
+"""Where a DGMRL update's time goes (docs/benchmarks.md): each part timed alone.
 
     .venv/bin/python experiments/scripts/update_parts.py --threads 1
     .venv/bin/python experiments/scripts/update_parts.py --threads 1 --profile   # the STC-DGNN by op type
@@ -18,10 +18,8 @@ import torch
 from torch.utils.flop_counter import FlopCounterMode
 
 from dgmrl_sumo.agents.common import obs_spec
-from dgmrl_sumo.agents.prior import ExpertPrior, PriorConfig
-from dgmrl_sumo.agents.sac_kl import SACKL, SACKLConfig
-from dgmrl_sumo.models import EncoderConfig
-from dgmrl_sumo.perf.update import DEFAULT_SPACE, best_seconds, random_batch
+from dgmrl_sumo.core.config import load_config
+from dgmrl_sumo.perf.update import DEFAULT_SPACE, best_seconds, config_agent, random_batch
 
 
 def report(name: str, fn) -> None:
@@ -39,10 +37,10 @@ def main() -> None:
     p.add_argument("--profile", action="store_true", help="also a torch.profiler table of the STC-DGNN")
     a = p.parse_args()
     torch.set_num_threads(a.threads)
-    spec, encoder_cfg = obs_spec(DEFAULT_SPACE), EncoderConfig()
-    prior = ExpertPrior(spec, 2, encoder_cfg, PriorConfig(members=5), "cpu")
-    agent = SACKL(spec, 2, encoder_cfg, SACKLConfig(), prior, "cpu")
-    batch = random_batch(spec, 32, np.random.default_rng(0), torch.device("cpu"), prior)
+    spec = obs_spec(DEFAULT_SPACE)
+    agent = config_agent(load_config("dgmrl"), spec, torch.device("cpu"))  # DGMRL as `make train` builds it
+    prior = agent.prior
+    batch = random_batch(spec, agent.cfg.batch_size, np.random.default_rng(0), torch.device("cpu"), prior)
     obs, encoder = batch.obs, agent.encoder
     graph_in = (obs["node_features"], obs["adjacency"], obs["node_mask"])
 

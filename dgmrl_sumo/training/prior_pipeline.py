@@ -28,6 +28,9 @@ import fcntl
 import hashlib
 import json
 import os
+import sys
+import zipfile
+import zlib
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
@@ -44,7 +47,7 @@ from dgmrl_sumo.core.errors import UserInputError
 from dgmrl_sumo.core.files import atomic_file, check_writable
 from dgmrl_sumo.core.paths import CHECKPOINTS_DIR, PROJECT_ROOT, display
 from dgmrl_sumo.drivers.learned import PriorPolicy
-from dgmrl_sumo.envs.spec import OBS_SETTINGS, env_kwargs_of, obs_settings_tag
+from dgmrl_sumo.envs.spec import ACTION_DIM, OBS_SETTINGS, env_kwargs_of, obs_settings_tag
 from dgmrl_sumo.evaluation.stats import summarise
 from dgmrl_sumo.models import EncoderConfig
 from dgmrl_sumo.rollout.episodes import drive_episodes, iter_episodes
@@ -58,6 +61,8 @@ DAGGER_SEED_BASE = 100_000
 PUSHED_SEED_BASE = 50_000
 # the `prior:` keys that say which data the prior learns from (the rest are PriorConfig's)
 PIPELINE_KEYS = ("demo_episodes", "pushed_episodes", "push_sigma", "dagger_rounds", "dagger_episodes", "encoder")
+# what np.load and reading an array raise on a truncated or corrupted .npz (or one without our keys)
+DAMAGED_NPZ = (zipfile.BadZipFile, EOFError, ValueError, KeyError, zlib.error)
 
 
 def demos_path(scenario: str, env_kwargs: dict | None = None) -> Path:
@@ -78,13 +83,30 @@ def ensure_demos(scenario: str, episodes: int, env_kwargs: dict | None = None, s
     return path
 
 
+def set_aside_damaged(path: Path, exc: BaseException) -> Path:
+    """Rename a damaged cache file to <name>.damaged (kept for a look, out of the way), saying so on stderr."""
+    aside = path.with_name(f"{path.name}.damaged")
+    try:
+        os.replace(path, aside)
+    except FileNotFoundError:  # another process set it aside first
+        return aside
+    print(f"{display(path)}: damaged ({type(exc).__name__}); set aside as {aside.name}, recording it again",
+          file=sys.stderr)
+    return aside
+
+
 def _holds(path: Path, episodes: int, **meta) -> bool:
-    """Whether the demo file `path` exists with at least `episodes` episodes and these meta values."""
+    """Whether the demo file `path` exists with at least `episodes` episodes and these meta values
+    (a damaged one is set aside: it is a cache, recorded again)."""
     if not path.is_file():
         return False
-    with np.load(path) as data:
-        return int(data["meta_episodes"]) >= episodes and all(
-            data[f"meta_{k}"].item() == v for k, v in meta.items())
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            return int(data["meta_episodes"]) >= episodes and all(
+                data[f"meta_{k}"].item() == v for k, v in meta.items())
+    except DAMAGED_NPZ as exc:
+        set_aside_damaged(path, exc)
+        return False
 
 
 def ensure_pushed(scenario: str, episodes: int, sigma: float, env_kwargs: dict, seed: int = 0,
@@ -135,7 +157,7 @@ def fit_prior(config: dict, data: dict, device: str = "cpu", progress: bool = Tr
     data = {k: v[keep] for k, v in data.items() if k not in ("episode_starts", LABELLED)}
     obs_space = {k: (v.shape[1:], v.dtype) for k, v in data.items() if k != "actions"}
     pcfg = prior_config(config)
-    prior = ExpertPrior(obs_space, 2, prior_encoder_config(config), pcfg, device=device)
+    prior = ExpertPrior(obs_space, ACTION_DIM, prior_encoder_config(config), pcfg, device=device)
     bar = tqdm(total=pcfg.members * pcfg.epochs, desc=f"{desc} (K={pcfg.members}, {len(data['actions'])} samples)",
                disable=not progress, unit="epoch", leave=False)
 
@@ -210,7 +232,13 @@ def _ensure_prior(config: dict, device: str, progress: bool) -> tuple[Any, Path,
     scenario = config["scenario"]
     demos = ensure_demos(scenario, config["prior"]["demo_episodes"], env_kwargs_of(config),
                          seed=config["prior"]["seed"], progress=progress)
-    key = prior_key(config, demos)
+    try:
+        key = prior_key(config, demos)
+    except DAMAGED_NPZ as exc:  # readable index, damaged arrays: only reading them all shows it
+        set_aside_damaged(demos, exc)
+        demos = ensure_demos(scenario, config["prior"]["demo_episodes"], env_kwargs_of(config),
+                             seed=config["prior"]["seed"], progress=progress)
+        key = prior_key(config, demos)
     committed = COMMITTED_DIR / scenario / "prior.pt"
     cached = DATA_DIR / scenario / f"prior_{key}.pt"
     if committed.is_file() and load_checkpoint(committed).get("fit_metrics", {}).get("key") == key:

@@ -1,0 +1,97 @@
+"""Checkpoint choice on validation traffic: periodic deterministic evaluation during training.
+
+As Stable-Baselines3's EvalCallback: every `select.every` simulation steps (and at the start and
+the end of training) the current policy drives `select.episodes` episodes of the scenario's `val`
+seed range deterministically, and best.pt keeps the policy with the highest validation success
+(ties go to the later evaluation: more training at the same score). The test range is never
+touched. The episodes run in the trainer's own process: its libsumo session is free, the
+training envs live in worker processes.
+"""
+from __future__ import annotations
+
+import csv
+import io
+from dataclasses import dataclass
+
+import numpy as np
+
+from dgmrl_sumo.core.config_section import ConfigSection
+from dgmrl_sumo.core.errors import UserInputError
+from dgmrl_sumo.core.files import atomic_write_text
+from dgmrl_sumo.drivers.learned import AgentPolicy
+from dgmrl_sumo.envs.driving_env import DrivingEnv
+from dgmrl_sumo.envs.spec import decision_kwargs_of, env_kwargs_of
+from dgmrl_sumo.rollout.episodes import run_episode
+
+SELECTION_RULES = ("train_window", "validation")
+VALIDATION_SPLIT = "val"
+EVALUATION_COLUMNS = ["step", "episodes", "success_rate", "collision_rate", "timeout_rate", "mean_return"]
+
+
+@dataclass
+class SelectConfig(ConfigSection):
+    """The `select:` block: how best.pt is chosen (experiments/defaults.yaml documents each key)."""
+
+    SECTION = "select"
+
+    rule: str = "train_window"
+    every: int = 5000
+    episodes: int = 50
+
+    def __post_init__(self) -> None:
+        if self.rule not in SELECTION_RULES:
+            raise UserInputError(f"select.rule: unknown value {self.rule!r} (choose from {', '.join(SELECTION_RULES)})")
+        for name in ("every", "episodes"):
+            if int(getattr(self, name)) < 1:
+                raise UserInputError(f"select.{name}: must be >= 1, got {getattr(self, name)!r}")
+
+
+class Validator:
+    """Deterministic episodes of the training policy on the validation seeds, and their history."""
+
+    def __init__(self, config: dict, obs_keys: tuple[str, ...]) -> None:
+        self.config = config
+        self.settings = SelectConfig.from_dict(config.get("select", {}))
+        self.obs_keys = obs_keys
+        self.history: list[dict] = []
+        self._env: DrivingEnv | None = None
+
+    @property
+    def best(self) -> dict | None:
+        """The evaluation best.pt holds: highest success rate, the later of equal ones."""
+        best = None
+        for row in self.history:
+            if best is None or row["success_rate"] >= best["success_rate"]:
+                best = row
+        return best
+
+    def next_step(self, step: int) -> int:
+        """The first step >= `step` due an evaluation (multiples of `every`; 0 is the start)."""
+        every = int(self.settings.every)
+        return -(-step // every) * every
+
+    def evaluate(self, agent, step: int) -> tuple[dict, bool]:
+        """Evaluate `agent` now; (its history row, whether it is the new best)."""
+        if self._env is None:
+            c = self.config
+            self._env = DrivingEnv(c["scenario"], split=VALIDATION_SPLIT, obs_keys=self.obs_keys,
+                                   **env_kwargs_of(c), **decision_kwargs_of(c))
+        policy = AgentPolicy(agent, self.config, source=None)
+        results = [run_episode(self._env, policy, seed) for seed in range(int(self.settings.episodes))]
+        row = {
+            "step": int(step), "episodes": len(results),
+            "success_rate": round(float(np.mean([r.success for r in results])), 4),
+            "collision_rate": round(float(np.mean([r.collision for r in results])), 4),
+            "timeout_rate": round(float(np.mean([r.timeout for r in results])), 4),
+            "mean_return": round(float(np.mean([r.ret for r in results])), 4),
+        }
+        self.history.append(row)
+        return row, self.best is row
+
+    def write(self, path) -> None:
+        """evaluations.csv: one row per evaluation, rewritten atomically."""
+        buf = io.StringIO()
+        writer = csv.DictWriter(buf, fieldnames=EVALUATION_COLUMNS)
+        writer.writeheader()
+        writer.writerows(self.history)
+        atomic_write_text(path, buf.getvalue())

@@ -11,7 +11,7 @@ from dgmrl_sumo.scenarios.catalogue import get_scenario
 from dgmrl_sumo.training import prior_pipeline as pipeline
 from dgmrl_sumo.training import validation
 from dgmrl_sumo.training.launch import main_train
-from dgmrl_sumo.training.validation import Validator
+from dgmrl_sumo.training.validation import SelectConfig, Validator
 
 STEPS = 300
 TINY = TINY_BASE + ["env.max_steps=60", "sac.warmup_steps=100", "select.rule=validation", "select.every=100",
@@ -29,7 +29,7 @@ def tmp_data(tmp_path, monkeypatch):
 
 
 def test_the_best_is_the_highest_success_and_ties_go_to_the_later():
-    v = Validator({"scenario": "left_turn", "select": {"rule": "validation", "every": 100}}, ("bev",))
+    v = Validator({"scenario": "left_turn"}, ("bev",), SelectConfig(rule="validation", every=100))
     v.history = [{"step": 0, "success_rate": 0.5}, {"step": 100, "success_rate": 0.8},
                  {"step": 200, "success_rate": 0.6}, {"step": 300, "success_rate": 0.8}]
     assert v.best["step"] == 300

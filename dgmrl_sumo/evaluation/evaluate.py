@@ -175,6 +175,12 @@ def evaluate_run(run: Path, episodes: int = 200, workers: int = 2, seed: int = 0
     return results, config
 
 
+def prior_eval_key(prior: Path, scenario: str, split: str = "test") -> EvalKey:
+    """The store key of a prior.pt driving alone on a split of a scenario."""
+    get_scenario(scenario).seed_range(split)
+    return EvalKey(_file_digest(prior), scenario, scenario_digest(scenario), split)
+
+
 def evaluate_prior(prior: Path, scenario: str, episodes: int = 200, workers: int = 2, progress: bool = True,
                    store_dir: Path | None = None, split: str = "test", seed: int = 0) -> list[EpisodeResult]:
     """An expert prior (a prior.pt) driving alone, by its mixture mean, on episodes seed ..
@@ -183,8 +189,7 @@ def evaluate_prior(prior: Path, scenario: str, episodes: int = 200, workers: int
     prior = Path(prior)
     if not prior.is_file():
         raise UserInputError(f"{display(prior)}: no such prior")
-    get_scenario(scenario).seed_range(split)
-    key = EvalKey(_file_digest(prior), scenario, scenario_digest(scenario), split)
+    key = prior_eval_key(prior, scenario, split)
     return _stored_or_run(key, {"prior": str(prior)}, list(range(seed, seed + episodes)), {}, workers, progress,
                           f"prior {display(prior)}", True, store_dir)
 
@@ -289,7 +294,7 @@ def main_evaluate(args) -> int:
             raise UserInputError("--prior: needs --scenario")
         results = evaluate_prior(Path(args.prior), args.scenario, args.episodes, args.workers, not args.quiet,
                                  split=args.split, seed=args.seed)
-        key = EvalKey(_file_digest(Path(args.prior)), args.scenario, scenario_digest(args.scenario), args.split)
+        key = prior_eval_key(Path(args.prior), args.scenario, args.split)
         method = "prior"
     else:
         run = Path(args.run)

@@ -113,7 +113,7 @@ class BaseTrainer:
         self.resume = resume
         self.device = resolve_device(config["device"])
         self.log_cfg = LogConfig.from_dict(config["log"])
-        self.sim_steps_per_decision = int(config["env"].get("action_repeat") or 1)
+        self.sim_steps_per_decision = decision_kwargs_of(config).get("action_repeat", 1)
 
     # --- hooks ----------------------------------------------------------------------------------
     def _build(self) -> None:
@@ -160,7 +160,7 @@ class BaseTrainer:
         self.recent = deque(maxlen=self.log_cfg.window)  # (return, success) of the last episodes
         self.wall_offset = 0.0
         selection = SelectConfig.from_dict(c.get("select"))  # absent in the config.yaml of runs from before it
-        self.validator = Validator(c, obs_keys_of(c)) if selection.rule == "validation" else None
+        self.validator = Validator(c, obs_keys_of(c), selection) if selection.rule == "validation" else None
         self.next_eval = 0  # validation: the step of the next evaluation (0: the starting policy)
         n = c["n_envs"]
         self.ep_return = np.zeros(n)

@@ -13,14 +13,13 @@ import csv
 import io
 from dataclasses import dataclass
 
-import numpy as np
-
 from dgmrl_sumo.core.config_section import ConfigSection
 from dgmrl_sumo.core.errors import UserInputError
 from dgmrl_sumo.core.files import atomic_write_text
 from dgmrl_sumo.drivers.learned import AgentPolicy
 from dgmrl_sumo.envs.driving_env import DrivingEnv
 from dgmrl_sumo.envs.spec import decision_kwargs_of, env_kwargs_of
+from dgmrl_sumo.evaluation.stats import summarise
 from dgmrl_sumo.rollout.episodes import run_episode
 
 SELECTION_RULES = ("train_window", "validation")
@@ -49,9 +48,9 @@ class SelectConfig(ConfigSection):
 class Validator:
     """Deterministic episodes of the training policy on the validation seeds, and their history."""
 
-    def __init__(self, config: dict, obs_keys: tuple[str, ...]) -> None:
+    def __init__(self, config: dict, obs_keys: tuple[str, ...], settings: SelectConfig) -> None:
         self.config = config
-        self.settings = SelectConfig.from_dict(config.get("select", {}))
+        self.settings = settings
         self.obs_keys = obs_keys
         self.history: list[dict] = []
         self._env: DrivingEnv | None = None
@@ -78,13 +77,9 @@ class Validator:
                                    **env_kwargs_of(c), **decision_kwargs_of(c))
         policy = AgentPolicy(agent, self.config, source=None)
         results = [run_episode(self._env, policy, seed) for seed in range(int(self.settings.episodes))]
-        row = {
-            "step": int(step), "episodes": len(results),
-            "success_rate": round(float(np.mean([r.success for r in results])), 4),
-            "collision_rate": round(float(np.mean([r.collision for r in results])), 4),
-            "timeout_rate": round(float(np.mean([r.timeout for r in results])), 4),
-            "mean_return": round(float(np.mean([r.ret for r in results])), 4),
-        }
+        summary = summarise(results)
+        row = {"step": int(step), "episodes": len(results),
+               **{k: round(float(summary[k]), 4) for k in EVALUATION_COLUMNS[2:]}}
         self.history.append(row)
         return row, self.best is row
 

@@ -284,6 +284,9 @@ def test_an_unwritable_output_is_one_line_before_any_work(tmp_path, blocker, arg
     ("eprl", "sac.actor_encoder=foo", "sac.actor_encoder: unknown value 'foo'"),
     ("eprl", "sac.tau=5", "sac: need 0 < tau <= 1"),
     ("ppo", "ppo.epochs=0", "ppo.epochs: must be an integer >= 1"),
+    ("eprl", "select.rule=bogus", "select.rule: unknown value 'bogus'"),
+    ("eprl", "env.action_repeat=0", "env.action_repeat: must be an integer >= 1"),
+    ("eprl", "sac.warmup_policy=expert", "sac.warmup_policy: unknown value 'expert'"),
 ])
 @pytest.mark.slow
 def test_a_bad_agent_setting_is_one_line_before_the_run_folder_exists(tmp_path, algo, setting, shown):

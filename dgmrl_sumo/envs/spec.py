@@ -94,7 +94,9 @@ def decision_kwargs_of(config: dict) -> dict[str, Any]:
     """DrivingEnv options of a config that shape how a policy acts but not what a frame holds:
     the decision interval (`env.action_repeat`, 0.1 s steps per decision; left out at 1).
     Demonstrations and priors do not depend on it (their frames stay 0.1 s apart)."""
-    repeat = int(config.get("env", {}).get("action_repeat") or 1)
+    repeat = config.get("env", {}).get("action_repeat", 1)
+    if isinstance(repeat, bool) or not isinstance(repeat, int) or repeat < 1:
+        raise UserInputError(f"env.action_repeat: must be an integer >= 1, got {repeat!r}")
     return {"action_repeat": repeat} if repeat != 1 else {}
 
 

@@ -14,11 +14,13 @@ from dgmrl_sumo.core.errors import UserInputError
 from dgmrl_sumo.core.files import check_writable
 from dgmrl_sumo.core.paths import display
 from dgmrl_sumo.core.runlock import hold_run_folder, refuse_if_held
+from dgmrl_sumo.envs.spec import decision_kwargs_of
 from dgmrl_sumo.scenarios.catalogue import get_scenario
 from dgmrl_sumo.training.base import WINDOW_SUCCESS_RATE, BaseTrainer, default_run_dir
 from dgmrl_sumo.training.off_policy import SACKLTrainer
 from dgmrl_sumo.training.on_policy import PPOTrainer
 from dgmrl_sumo.training.prior_pipeline import check_prior_settings
+from dgmrl_sumo.training.validation import SelectConfig
 
 #: the trainer of each family of agents.factory.FAMILIES (tests/test_method_registry.py: the same families)
 TRAINERS: dict[str, type[BaseTrainer]] = {"sac_kl": SACKLTrainer, "ppo": PPOTrainer}
@@ -52,9 +54,12 @@ def config_from_args(args) -> tuple[dict, Path]:
     for key in ("n_envs", "total_steps"):
         if config[key] < 1:
             raise UserInputError(f"{key}: must be >= 1, got {config[key]!r}")
-    # the agent's and the prior's settings, before the run folder exists
+    # the agent's, the prior's, the checkpoint choice's and the decision interval's settings,
+    # before the run folder exists
     family = family_of(config)
     family.settings_of(config)
+    SelectConfig.from_dict(config.get("select"))
+    decision_kwargs_of(config)
     if family.uses_prior(config):
         check_prior_settings(config)
     run_dir = Path(args.out) if args.out else default_run_dir(config)

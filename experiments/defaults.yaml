@@ -39,10 +39,16 @@ sac:
   warmup_policy: random   # random: uniform actions (EPRL) | prior: samples of the expert prior (IBRL-style)
   pretrain_updates: 0     # at the warm-up's end, updates in which the actor only imitates the prior (KL) and the
                           # critics learn as usual: RL starts from the prior's behaviour, not a random actor
+  pretrain_states: buffer # where that imitation's KL is taken: buffer (the warm-up's states) | demos (the expert's)
+  demo_kl: 0.0            # > 0: every actor loss adds this times KL(pi || prior) on a batch of the expert's
+                          # demonstration states (where the expert stops, the prior asks for a stop)
+  residual: false          # true: the actor corrects the prior (mean = prior mean + shift, std = prior std x scale,
+                          # both zero at the start): RL starts from the prior itself, and acting reads the prior
   updates_per_step: 1      # gradient updates per environment step
   hidden: [256, 256]
   actor_encoder: detached  # detached: the actor reads the critic's encoder features; shared: and its KL term trains
-                           # that encoder too (the Q term stays detached); separate: the actor has its own encoder
+                           # that encoder too (the Q term stays detached); separate: the actor has its own encoder;
+                           # prior: the actor is a copy of the expert prior's first member (its encoder and head)
   alpha: 0.002            # KL weight (EPRL's "value penalty" with fixed alpha)
   kl_budget: null         # a number: tune alpha so that KL(pi || prior) stays near it
   kl_in_value: true       # the KL in V's target (the paper's value penalty); false: actor only (EPRL's tuned variant)

@@ -1,14 +1,23 @@
-"""Shared test set-up (one torch thread per test process: pytest-xdist runs two of them) and the
-fixtures several test files use: the shipped scenarios, small observation spaces and random
-observations, the tiny config of training tests."""
+"""Shared test set-up (one torch thread per test process: pytest-xdist runs two of them) and what
+several test files use: the shipped scenarios, small observation spaces and random observations,
+the tiny config of training tests (`from conftest import TINY`), and the campaign fixtures of
+helpers/campaign.py.
+
+The tests are laid out like the package (tests/agents/ tests dgmrl_sumo/agents/, ...; tests/project/
+the contracts across it); code they share is in helpers/. This is the only conftest.py: one in a
+sub-folder would take this one's place as the module `conftest` that tests import from."""
 import os
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
+import pytest  # noqa: E402
 import torch  # noqa: E402
 
 torch.set_num_threads(1)
+
+pytest.register_assert_rewrite("helpers")  # their asserts explain themselves as the tests' do
+pytest_plugins = ["helpers.campaign"]  # its fixtures: tiny_prior, reference
 
 # the scenarios this repository ships (tests of what ships; the code reads the catalogue)
 SHIPPED_SCENARIOS = ("left_turn", "roundabout_easy", "roundabout_medium", "roundabout_hard")

@@ -84,8 +84,17 @@ def obs_keys_of(config: dict) -> tuple[str, ...]:
     return tuple(k for k in OBS_KEYS if k in keys)
 
 
-def load_agent(ck: dict, device: str | torch.device = "cpu"):
+def acts_on_prior(config: dict) -> bool:
+    """Whether a run's policy reads the expert prior when it acts (sac.residual: the prior's action
+    plus a learnt correction), so that loading it for acting needs the run's prior.pt."""
+    return family_of(config).uses_prior(config) and bool(config.get("sac", {}).get("residual"))
+
+
+def load_agent(ck: dict, device: str | torch.device = "cpu", prior=None):
     """The agent of a training checkpoint (last.pt, best.pt or a slim export), for acting only: in
-    eval mode, without optimisers, critics or the expert prior (acting reads none of them)."""
+    eval mode, without optimisers or critics, and without the expert prior unless it acts on it
+    (``prior``: the run's, for a policy that :func:`acts_on_prior`)."""
     agent_class = family_of(ck["config"]).agent_class
-    return agent_class.from_state_dict(ck["agent"], device=device).eval()
+    if prior is None:
+        return agent_class.from_state_dict(ck["agent"], device=device).eval()
+    return agent_class.from_state_dict(ck["agent"], prior=prior, device=device, acting_only=True).eval()

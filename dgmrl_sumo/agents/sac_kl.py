@@ -26,9 +26,16 @@ once on s and the target encoder forward once on s'. ``actor_encoder="separate"`
 its own encoder (trained by the actor loss) instead. ``actor_encoder="shared"`` keeps one encoder
 but lets the actor's KL term train it too (the -Q term stays detached, so the encoder is never
 pushed to raise Q): the features then also carry what the prior's actions depend on, which the
-sparse-reward critic losses alone may not teach, at the cost of one more actor-head forward. The prior's mean/std can be cached per frame
-in the replay buffer (``buffer_extras()``, ``prior_stats()``): the prior is frozen, so cached values
-are exact and save the K member forwards per update.
+sparse-reward critic losses alone may not teach, at the cost of one more actor-head forward. The
+prior's mean/std can be cached per frame in the replay buffer (``buffer_extras()``,
+``prior_stats()``): the prior is frozen, so cached values are exact and save the K member forwards
+per update.
+
+Starting from the prior (the recipe screening's tools, all off by default): ``residual`` makes the
+policy the prior plus a learnt correction (PriorCorrectionHead, zero at the start: the untrained
+policy is the prior, and acting reads the prior); ``actor_encoder="prior"`` makes the actor a copy
+of the prior's first member; ``demo_kl`` adds the KL to the prior on the prior's own demonstration
+states to every actor loss; ``pretrain_states="demos"`` takes the KL-only pre-training there.
 """
 
 from __future__ import annotations
@@ -65,8 +72,9 @@ from dgmrl_sumo.models import EncoderConfig, build_encoder
 from dgmrl_sumo.models.heads import GaussianPolicyHead, QHead, VHead, mlp
 
 PRIOR_MEAN, PRIOR_STD = "prior_mean", "prior_std"
-ACTOR_ENCODERS = ("detached", "shared", "separate")
+ACTOR_ENCODERS = ("detached", "shared", "separate", "prior")
 WARMUP_POLICIES = ("random", "prior")
+PRETRAIN_STATES = ("buffer", "demos")
 LOG_STD_MIN, LOG_STD_MAX = -5.0, 2.0
 # the networks act() reads (SACKL.nets names): the actor on the critic's encoder, or on its own
 ACTING_NETS, ACTING_NETS_SEPARATE = ("encoder", "actor"), ("actor_encoder", "actor")
@@ -89,9 +97,14 @@ class SACKLConfig(ConfigSection):
     warmup_steps: int = 5_000
     warmup_policy: str = "random"  # who acts during the warm-up: "random" (EPRL) or "prior" (IBRL-style)
     pretrain_updates: int = 0  # at the warm-up's end: updates in which the actor only imitates the prior
+    pretrain_states: str = "buffer"  # where that imitation's KL is taken: "buffer" or "demos" (the expert's states)
+    demo_kl: float = 0.0  # weight of KL(pi || prior) on a batch of expert-demonstration states in every actor loss
+    residual: bool = False  # the actor corrects the prior: pi = N(prior mean + shift, prior std x scale), zero at the start
     updates_per_step: int = 1
     hidden: tuple[int, ...] = (256, 256)
-    actor_encoder: str = "detached"  # critic features: "detached", or "shared" (KL trains them); "separate" encoder
+    # critic features: "detached", or "shared" (KL trains them); "separate": its own encoder; "prior": a copy of
+    # the expert prior's first member (its encoder and head), so that RL starts from a network that drives like it
+    actor_encoder: str = "detached"
     alpha: float = 0.002  # the KL (or entropy) weight; the initial value when it is tuned
     kl_budget: float | None = None  # with a prior: tune alpha so that the KL stays near this (nats per step)
     kl_in_value: bool = True  # False: the KL regularises the actor only, V learns the task's value
@@ -112,8 +125,19 @@ class SACKLConfig(ConfigSection):
         if self.warmup_policy not in WARMUP_POLICIES:
             raise UserInputError(f"sac.warmup_policy: unknown value {self.warmup_policy!r} "
                                  f"(choose from {', '.join(map(repr, WARMUP_POLICIES))})")
+        if self.residual and not self.use_prior:
+            raise UserInputError("sac.residual needs an expert prior (sac.use_prior: true)")
+        if self.actor_encoder == "prior" and not self.use_prior:
+            raise UserInputError("sac.actor_encoder prior needs an expert prior (sac.use_prior: true)")
         if (self.warmup_policy == "prior" or self.pretrain_updates) and not self.use_prior:
             raise UserInputError("sac.warmup_policy prior and sac.pretrain_updates need an expert prior (sac.use_prior: true)")
+        if self.pretrain_states not in PRETRAIN_STATES:
+            raise UserInputError(f"sac.pretrain_states: unknown value {self.pretrain_states!r} "
+                                 f"(choose from {', '.join(map(repr, PRETRAIN_STATES))})")
+        if self.demo_kl < 0:
+            raise UserInputError(f"sac.demo_kl: must be >= 0, got {self.demo_kl}")
+        if self.demo_kl > 0 and not self.use_prior:
+            raise UserInputError("sac.demo_kl needs an expert prior (sac.use_prior: true)")
         if int(self.pretrain_updates) < 0:
             raise UserInputError(f"sac.pretrain_updates: must be >= 0, got {self.pretrain_updates!r}")
         if self.alpha < 0:
@@ -144,6 +168,23 @@ class SACKLConfig(ConfigSection):
         return cls.from_dict(data)
 
 
+class PriorCorrectionHead(nn.Module):
+    """A policy on top of the prior: mean = prior mean + shift, std = prior std * exp(log-scale), where
+    (shift, log-scale) come from an MLP on the features whose last layer starts at zero, so that the
+    untrained policy is the prior itself (KL 0) and the KL to the prior measures the correction."""
+
+    def __init__(self, in_dim: int, act_dim: int, hidden: tuple[int, ...]):
+        super().__init__()
+        self.net = mlp(in_dim, 2 * act_dim, hidden)
+        nn.init.zeros_(self.net[-1].weight)
+        nn.init.zeros_(self.net[-1].bias)
+
+    def forward(self, features: torch.Tensor, prior_mean: torch.Tensor,
+                prior_std: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        shift, log_scale = self.net(features).chunk(2, dim=-1)
+        return prior_mean + shift, prior_std * log_scale.clamp(LOG_STD_MIN, 1.0).exp()
+
+
 class SquashedGaussianHead(nn.Module):
     """(mean, std) of the pre-tanh Gaussian: unbounded mean, log-std clamped to [-5, 2]."""
 
@@ -154,6 +195,16 @@ class SquashedGaussianHead(nn.Module):
     def forward(self, features: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         mean, log_std = self.net(features).chunk(2, dim=-1)
         return mean, log_std.clamp(LOG_STD_MIN, LOG_STD_MAX).exp()
+
+
+def prior_member_shape(prior: ExpertPrior | None) -> dict[str, Any]:
+    """What an actor copied from the prior's members is built as: their encoder settings and head."""
+    if prior is None:
+        raise UserInputError("sac.actor_encoder prior: the agent needs its expert prior (or a saved actor_net)")
+    if prior.cfg.mean_head == "residual":
+        raise UserInputError("sac.actor_encoder prior: a prior with mean_head residual cannot be copied into the actor")
+    return {"encoder": prior.encoder_cfg.to_dict(), "hidden": list(prior.cfg.hidden),
+            "min_std": float(prior.cfg.min_std), "bounded_mean": prior.cfg.mean_head == "tanh"}
 
 
 class SACKL:
@@ -170,7 +221,7 @@ class SACKL:
 
     def __init__(self, obs_space: Any, act_dim: int, encoder_cfg: EncoderConfig | None = None,
                  cfg: SACKLConfig | None = None, prior: ExpertPrior | None = None,
-                 device: str | torch.device = "cpu"):
+                 device: str | torch.device = "cpu", actor_net: Mapping[str, Any] | None = None):
         self.spec = obs_spec(obs_space)
         self.act_dim = int(act_dim)
         self.encoder_cfg = encoder_cfg or EncoderConfig()
@@ -201,6 +252,22 @@ class SACKL:
                 self.actor = SquashedGaussianHead(d, self.act_dim, cfg.hidden)
             else:
                 self.actor = GaussianPolicyHead(d, self.act_dim, cfg.hidden, cfg.min_std)
+        self.actor_net = None  # the prior-copied actor's shape (actor_encoder prior), saved with the agent
+        if cfg.actor_encoder == "prior":
+            self.actor_net = dict(actor_net) if actor_net is not None else prior_member_shape(prior)
+            self.actor_encoder = build_encoder(EncoderConfig.from_dict(self.actor_net["encoder"]), f_dim, n_nodes)
+            self.actor = GaussianPolicyHead(self.actor_encoder.out_dim, self.act_dim, tuple(self.actor_net["hidden"]),
+                                            float(self.actor_net["min_std"]), bool(self.actor_net["bounded_mean"]))
+            if prior is not None:  # a fresh agent starts as the prior's first member (a load overwrites it)
+                self.actor_encoder.load_state_dict(prior.members[0].encoder.state_dict())
+                self.actor.load_state_dict(prior.members[0].head.state_dict())
+        if cfg.residual:
+            if prior is None:
+                raise UserInputError("sac.residual: the policy acts on its expert prior; load it with the run's prior.pt")
+            with torch.random.fork_rng(devices=[]):
+                torch.manual_seed(cfg.seed + 1)
+                in_dim = self.actor_encoder.out_dim if self.actor_encoder is not None else d
+                self.actor = PriorCorrectionHead(in_dim, self.act_dim, cfg.hidden)
         self.encoder_target = copy.deepcopy(self.encoder)
         self.v_target = copy.deepcopy(self.v)
         set_requires_grad([self.encoder_target, self.v_target], False)
@@ -226,7 +293,10 @@ class SACKL:
                           if self.auto_alpha else None)
         self.target_entropy = (float(-self.act_dim) if cfg.target_entropy is None
                                else float(cfg.target_entropy))
-        self.obs_keys = tuple(self.encoder.obs_keys)
+        actor_keys = set(self.actor_encoder.obs_keys) if self.actor_encoder is not None else set()
+        if cfg.residual:
+            actor_keys |= set(prior.obs_keys)
+        self.obs_keys = tuple(k for k in self.spec if k in {*self.encoder.obs_keys, *actor_keys})
         self.generator = torch.Generator().manual_seed(cfg.seed + 7)  # act() sampling
         self.n_updates = 0
         self._acting_only = False  # set by from_state_dict: loaded without its prior, or from an acting_state
@@ -251,12 +321,23 @@ class SACKL:
             return self.log_alpha.exp().detach()
         return self._alpha_fixed
 
-    def _policy(self, obs_t: Mapping[str, torch.Tensor], feat: torch.Tensor | None = None):
+    def _policy(self, obs_t: Mapping[str, torch.Tensor], feat: torch.Tensor | None = None,
+                prior_dist: tuple[torch.Tensor, torch.Tensor] | None = None):
+        """(mean, std) of the policy; `feat`: the critic's features when already computed;
+        `prior_dist`: the prior's (mean, std) on these states when known (sac.residual needs them)."""
         if self.actor_encoder is not None:
             feat = self.actor_encoder(obs_t)
         elif feat is None:
             feat = self.encoder(obs_t)
-        return self.actor(feat)
+        return self._head(feat, obs_t, prior_dist)
+
+    def _head(self, feat: torch.Tensor, obs_t: Mapping[str, torch.Tensor],
+              prior_dist: tuple[torch.Tensor, torch.Tensor] | None):
+        if not self.cfg.residual:
+            return self.actor(feat)
+        if prior_dist is None:
+            prior_dist = self.prior.distribution(obs_t)
+        return self.actor(feat, *prior_dist)
 
     def _sample(self, mean: torch.Tensor, std: torch.Tensor, eps: torch.Tensor):
         """(action for Q and the env, its log-prob under the policy)."""
@@ -302,11 +383,32 @@ class SACKL:
                     batch.extras[PRIOR_STD].to(self.device))
         return self.prior.distribution(obs)
 
-    def update(self, batch: Batch, imitate_prior: bool = False) -> dict[str, float]:
+    def uses_demo_states(self) -> bool:
+        """Whether update() wants a batch of expert-demonstration states (``demo_states``)."""
+        return self.prior is not None and (self.cfg.demo_kl > 0 or (
+            self.cfg.pretrain_updates > 0 and self.cfg.pretrain_states == "demos"))
+
+    def _demo_kl(self, demo_states: Mapping[str, torch.Tensor]) -> torch.Tensor:
+        """KL(pi || prior) per state of a batch of demonstration states (their cached prior_mean/std)."""
+        obs = {k: demo_states[k].to(self.device, non_blocking=True) for k in self.obs_keys}
+        feat = None
+        if self.actor_encoder is None:  # the critic's features: trained by this KL only when shared
+            feat = self.encoder(obs)
+            feat = feat if self.cfg.actor_encoder == "shared" else feat.detach()
+        prior_dist = (demo_states[PRIOR_MEAN].to(self.device), demo_states[PRIOR_STD].to(self.device))
+        mean, std = self._policy(obs, feat, prior_dist)
+        return kl_diag_gaussians(mean, std, *prior_dist)
+
+    def update(self, batch: Batch, imitate_prior: bool = False,
+               demo_states: Mapping[str, torch.Tensor] | None = None) -> dict[str, float]:
         """One gradient step of critic (Q1, Q2, V, encoder), actor and alpha; polyak target.
 
         imitate_prior: the actor's loss is the KL to the prior alone (no Q term, alpha untouched),
-        the critics learn as usual: the pre-training that starts the actor at the prior."""
+        the critics learn as usual: the pre-training that starts the actor at the prior. That KL is
+        taken on the batch's states, or on ``demo_states`` with ``pretrain_states: demos``.
+        demo_states: expert-demonstration states with the prior's mean/std (keys: the agent's
+        obs_keys, prior_mean, prior_std); outside the pre-training they add ``demo_kl`` times their
+        KL to the actor's loss, which keeps the prior's stops where the expert stops."""
         if self._acting_only:
             raise RuntimeError("this agent was loaded for acting only (without its expert prior, or from an export)")
         dev = self.device
@@ -325,12 +427,13 @@ class SACKL:
         q1, q2 = self.q1(feat, act), self.q2(feat, act)
         q_loss = F.mse_loss(q1, q_target) + F.mse_loss(q2, q_target)
 
-        mean, std = self._policy(obs, feat.detach())
+        prior_dist = self._prior_dist(batch, obs) if self.prior is not None else None
+        mean, std = self._policy(obs, feat.detach(), prior_dist)
         a_pi, log_pi = self._sample(mean, std, torch.randn_like(mean))
         if self.prior is not None:
-            p_mean, p_std = self._prior_dist(batch, obs)
+            p_mean, p_std = prior_dist
             if self.cfg.actor_encoder == "shared":  # the KL's gradient also reaches the encoder
-                penalty = kl_diag_gaussians(*self.actor(feat), p_mean, p_std)
+                penalty = kl_diag_gaussians(*self._head(feat, obs, prior_dist), p_mean, p_std)
             else:
                 penalty = kl_diag_gaussians(mean, std, p_mean, p_std)
         else:
@@ -344,7 +447,13 @@ class SACKL:
         v_target = (q_pi - alpha * penalty if in_value else q_pi).detach()
         v = self.v(feat)
         v_loss = 0.5 * F.mse_loss(v, v_target)
-        actor_loss = penalty.mean() if imitate_prior else (alpha * penalty - q_pi).mean()
+        if imitate_prior:
+            on_demos = demo_states is not None and self.cfg.pretrain_states == "demos"
+            actor_loss = self._demo_kl(demo_states).mean() if on_demos else penalty.mean()
+        else:
+            actor_loss = (alpha * penalty - q_pi).mean()
+            if demo_states is not None and self.cfg.demo_kl > 0:
+                actor_loss = actor_loss + self.cfg.demo_kl * self._demo_kl(demo_states).mean()
 
         self.critic_opt.zero_grad(set_to_none=True)
         self.actor_opt.zero_grad(set_to_none=True)
@@ -385,6 +494,7 @@ class SACKL:
             "obs_spec": spec_to_plain(self.spec),
             "act_dim": self.act_dim,
             "has_prior": self.prior is not None,
+            **({"actor_net": dict(self.actor_net)} if self.actor_net is not None else {}),
             "nets": self.nets.state_dict(),
             "critic_opt": self.critic_opt.state_dict(),
             "actor_opt": self.actor_opt.state_dict(),
@@ -400,7 +510,7 @@ class SACKL:
         critic's, or its own with actor_encoder separate), configs and sampling RNG; no target
         encoder, Q1, Q2, V, target V or optimisers. from_state_dict loads it for acting only."""
         acting = ACTING_NETS_SEPARATE if any(k.startswith("actor_encoder.") for k in sd["nets"]) else ACTING_NETS
-        kept = {k: sd[k] for k in ("format", "config", "encoder", "obs_spec", "act_dim", "has_prior", "log_alpha",
+        kept = {k: sd[k] for k in ("format", "config", "encoder", "obs_spec", "act_dim", "has_prior", "actor_net", "log_alpha",
                                    "generator", "n_updates") if k in sd}
         return {**kept, "acting_only": True, "nets": only_modules(sd["nets"], acting)}
 
@@ -427,21 +537,22 @@ class SACKL:
 
     @classmethod
     def from_state_dict(cls, sd: Mapping[str, Any], prior: ExpertPrior | None = None,
-                        device: str | torch.device = "cpu") -> SACKL:
+                        device: str | torch.device = "cpu", acting_only: bool = False) -> SACKL:
         """Rebuild an agent from :meth:`state_dict` alone (configs and spaces are inside).
 
         Pass the prior it was trained with to continue training; without it, an agent trained
         with a prior is loaded for acting only (``act`` works, ``update`` raises), as is an
-        :meth:`acting_state`."""
+        :meth:`acting_state`. ``acting_only``: for acting even with the prior (a ``residual``
+        policy acts on its prior, so it is loaded with it)."""
         if not isinstance(sd, Mapping) or sd.get("format") != "dgmrl_sumo.sac_kl/1":
             raise UserInputError("checkpoint: not a SACKL state (format dgmrl_sumo.sac_kl/1)")
         cfg = SACKLConfig.from_saved(sd["config"], with_prior=bool(sd.get("has_prior")))
         without_its_prior = bool(sd.get("has_prior")) and prior is None
-        acting_only = without_its_prior or bool(sd.get("acting_only"))
+        acting_only = acting_only or without_its_prior or bool(sd.get("acting_only"))
         if without_its_prior:  # same (unsquashed) policy head as in training; update() is refused
             cfg = dataclasses.replace(cfg, squash=False)
         agent = cls(sd["obs_spec"], int(sd["act_dim"]), EncoderConfig.from_dict(sd["encoder"]),
-                    cfg, prior, device)
+                    cfg, prior, device, actor_net=sd.get("actor_net"))
         agent._acting_only = acting_only
         agent.load_state_dict(sd)
         return agent

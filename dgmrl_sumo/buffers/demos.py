@@ -11,6 +11,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+import torch
 
 from dgmrl_sumo.core.errors import UserInputError
 from dgmrl_sumo.core.files import atomic_file
@@ -103,3 +104,23 @@ def concat_datasets(datasets: list[dict[str, np.ndarray]]) -> dict[str, np.ndarr
     offsets = np.cumsum([0] + [len(d["actions"]) for d in datasets[:-1]])
     out["episode_starts"] = np.concatenate([d["episode_starts"] + o for d, o in zip(datasets, offsets)])
     return out
+
+
+class DemoStates:
+    """The states of a demonstrations dataset with per-state extras (e.g. the prior's mean and std),
+    sampled uniformly as torch tensors: the expert's states an actor is kept close to its prior on."""
+
+    def __init__(self, dataset: dict[str, np.ndarray], obs_keys: tuple[str, ...], extras: dict[str, np.ndarray]):
+        n = len(dataset["actions"])
+        bad = [k for k, v in extras.items() if len(v) != n]
+        if bad:
+            raise ValueError(f"DemoStates: extras {bad} do not have one row per state ({n})")
+        self.arrays = {**{k: dataset[k] for k in obs_keys}, **{k: np.asarray(v, np.float32) for k, v in extras.items()}}
+        self.size = n
+
+    def __len__(self) -> int:
+        return self.size
+
+    def sample(self, batch_size: int, rng: np.random.Generator) -> dict[str, torch.Tensor]:
+        idx = rng.integers(0, self.size, batch_size)
+        return {k: torch.from_numpy(np.ascontiguousarray(v[idx])) for k, v in self.arrays.items()}

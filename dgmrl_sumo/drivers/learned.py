@@ -6,7 +6,7 @@ from pathlib import Path
 import numpy as np
 
 from dgmrl_sumo.agents.common import load_checkpoint
-from dgmrl_sumo.agents.factory import load_agent
+from dgmrl_sumo.agents.factory import acts_on_prior, load_agent
 from dgmrl_sumo.agents.prior import ExpertPrior
 from dgmrl_sumo.agents.run_files import checkpoint_of_run
 from dgmrl_sumo.core.errors import UserInputError
@@ -60,8 +60,14 @@ def load_policy(run: str | Path | None = None, checkpoint: str | Path | None = N
     ck = load_checkpoint(checkpoint)
     if not isinstance(ck, dict) or "config" not in ck or "agent" not in ck:
         raise UserInputError(f"{display(checkpoint)}: not a dgmrl_sumo training checkpoint")
+    prior_of_run = None
+    if acts_on_prior(ck["config"]):  # run/checkpoints/<name>.pt acts on run/prior.pt
+        prior_path = checkpoint.parent.parent / "prior.pt"
+        if not prior_path.is_file():
+            raise UserInputError(f"{display(prior_path)}: missing; the policy of {display(checkpoint)} acts on its expert prior")
+        prior_of_run = ExpertPrior.load(prior_path, device=device)
     try:
-        return AgentPolicy(load_agent(ck, device), ck["config"], checkpoint)
+        return AgentPolicy(load_agent(ck, device, prior_of_run), ck["config"], checkpoint)
     except (KeyError, TypeError, ValueError, RuntimeError) as exc:  # e.g. weights that do not fit the config
         reason = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         raise UserInputError(f"{display(checkpoint)}: its networks do not match its config ({reason[:160]})") from None

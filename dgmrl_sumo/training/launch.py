@@ -22,7 +22,7 @@ from dgmrl_sumo.training.on_policy import PPOTrainer
 from dgmrl_sumo.training.prior_pipeline import check_prior_settings
 from dgmrl_sumo.training.validation import SelectConfig
 
-#: the trainer of each family of agents.factory.FAMILIES (tests/test_method_registry.py: the same families)
+#: the trainer of each family of agents.factory.FAMILIES (tests/project/test_method_registry.py: the same families)
 TRAINERS: dict[str, type[BaseTrainer]] = {"sac_kl": SACKLTrainer, "ppo": PPOTrainer}
 
 

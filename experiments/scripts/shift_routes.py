@@ -11,7 +11,7 @@ the route files the scenarios train on by two fixed rules:
   (roundabout_high's flow probabilities x 1.3, the high/medium ratio) and roundabout_very_low
   (roundabout_low's / 1.65, the medium/low ratio).
 
-Nothing else of a file changes; tests/test_shift.py checks that the committed variants are this
+Nothing else of a file changes; tests/report/test_shift.py checks that the committed variants are this
 script's output, so an edited original without a rerun fails there.
 """
 from __future__ import annotations

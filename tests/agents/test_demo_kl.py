@@ -12,7 +12,7 @@ from helpers.sac_kl import fixed_batch, tiny_enc, tiny_prior
 
 from dgmrl_sumo.agents import SACKL, SACKLConfig
 from dgmrl_sumo.agents.sac_kl import PRIOR_MEAN, PRIOR_STD
-from dgmrl_sumo.buffers.demos import DemoStates
+from dgmrl_sumo.buffers.demos import DemoStates, load_demos
 from dgmrl_sumo.core.errors import UserInputError
 from dgmrl_sumo.training import prior_pipeline as pipeline
 from dgmrl_sumo.training.launch import config_from_args
@@ -121,9 +121,11 @@ def test_a_run_with_demo_kl_trains_on_the_priors_demonstrations(tmp_path, monkey
     trainer.run()
     assert [imitate for imitate, _ in seen[:3]] == [True] * 3 and len(seen) == 3 + 40
     assert all(d is not None and len(d[PRIOR_MEAN]) == config["sac"]["batch_size"] for _, d in seen)
+    # the clean demonstrations first, then the pushed ones; each state with the prior's own mean
+    clean = load_demos(pipeline.demos_path("left_turn"), episodes=config["prior"]["demo_episodes"])
+    n = len(clean["actions"])
     states = trainer.demo_states
-    assert len(states) > 0
-    idx = np.arange(min(len(states), 32))
-    obs = {k: states.arrays[k][idx] for k in trainer.agent.prior.obs_keys}
-    mean, _ = trainer.agent.prior.distribution(obs)
-    assert np.allclose(states.arrays[PRIOR_MEAN][idx], mean.numpy(), atol=1e-6)
+    assert len(states) > n
+    mean, _ = trainer.agent.prior.distribution({k: clean[k] for k in trainer.agent.prior.obs_keys})
+    assert np.allclose(states.arrays[PRIOR_MEAN][:n], mean.numpy(), atol=1e-6)
+    assert np.array_equal(states.arrays["bev"][:n], clean["bev"])

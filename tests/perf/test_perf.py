@@ -31,11 +31,11 @@ def test_bench_train_times_from_the_end_of_the_first_update(monkeypatch):
     monkeypatch.setattr(train_module, "time", types.SimpleNamespace(perf_counter=perf_counter))
     original, calls = SACKL.update, []
 
-    def slow_first(self, batch):
+    def slow_first(self, batch, **kwargs):
         calls.append(1)
         if len(calls) == 1:
             clock["now"] += 3.0
-        return original(self, batch)
+        return original(self, batch, **kwargs)
 
     monkeypatch.setattr(SACKL, "update", slow_first)
     out = train_module.bench_train("roundabout_easy", "sac_lstm", steps=6, warmup=40)  # a batch (32) in the buffer

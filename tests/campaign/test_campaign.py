@@ -16,6 +16,7 @@ import pytest
 import yaml
 from helpers import FAULTS
 from helpers.campaign import KILL_AT, STEPS, alive, prepared, tiny_campaign, wait_for
+from helpers.netns import loopback_only
 from helpers.training import assert_same_tensors, log_without_wall_time
 
 import dgmrl_sumo.campaign.runner as runner
@@ -180,11 +181,12 @@ def test_ray_retries_a_killed_task_which_resumes(request, tiny_prior, tmp_path, 
     marker = kill_env(monkeypatch, tmp_path)
     campaign = prepared(tmp_path, tiny_prior)
     monkeypatch.setenv("RAY_memory_monitor_refresh_ms", "0")  # only our kill: no Ray OOM kills on a busy machine
-    ray.init(address="local", num_cpus=2, include_dashboard=False, log_to_driver=False)
-    try:
-        assert run_campaign(campaign, backend="ray") == 0, [read_state(r.run_dir) for r in campaign.runs]
-    finally:
-        ray.shutdown()
+    with loopback_only(required=False):  # as the cluster tests, which may have run in this worker before
+        ray.init(address="local", num_cpus=2, include_dashboard=False, log_to_driver=False)
+        try:
+            assert run_campaign(campaign, backend="ray") == 0, [read_state(r.run_dir) for r in campaign.runs]
+        finally:
+            ray.shutdown()
     assert int(marker.read_text()) == KILL_AT  # the first try died; the retry finished the run
     assert [s.state for s in campaign_status(campaign)] == ["done", "done"]
     assert_same_runs(campaign, request.getfixturevalue("reference"))

@@ -13,7 +13,6 @@ Ray swaps 127.0.0.1 for the machine's own address wherever it finds one, so thes
 private network namespace that has loopback alone (root only; skipped elsewhere, with the reason).
 Tokens: Ray's token authentication is on by default; the tests keep their token in tmp_path.
 """
-import ctypes
 import json
 import os
 import secrets
@@ -29,6 +28,7 @@ from pathlib import Path
 import pytest
 from helpers import FAULTS
 from helpers.campaign import KILL_AT, alive, tiny_campaign, wait_for
+from helpers.netns import loopback_only
 from helpers.training import log_without_wall_time
 
 from dgmrl_sumo.campaign.runner import run_campaign
@@ -41,31 +41,8 @@ pytestmark = [pytest.mark.slow, pytest.mark.ray_cluster, pytest.mark.xdist_group
 ray = pytest.importorskip("ray", reason="Ray is not installed (pip install -e . installs it)")
 Cluster = pytest.importorskip("ray.cluster_utils").Cluster  # as Ray's own tests make clusters
 
-CLONE_NEWNET = 0x40000000  # linux/sched.h
 RAY = str(Path(sys.executable).with_name("ray"))
 CAMPAIGN_S = 900  # the longest a tiny campaign may take on a busy 2-core machine
-
-
-@contextmanager
-def loopback_only():
-    """The block in a new network namespace holding only loopback, for this thread and the
-    processes and threads it starts; then back to this thread's own namespace."""
-    libc = ctypes.CDLL(None, use_errno=True)
-    with open("/proc/thread-self/ns/net") as home:
-        if libc.unshare(CLONE_NEWNET) != 0:
-            pytest.skip(f"no private network namespace here (unshare: {os.strerror(ctypes.get_errno())}), "
-                        "and Ray would use the machine's address: the cluster tests keep to loopback")
-        try:
-            try:
-                up = subprocess.run(["ip", "link", "set", "lo", "up"], capture_output=True, text=True)
-            except FileNotFoundError:
-                pytest.skip("no `ip` command (iproute2) to bring loopback up in a private network namespace")
-            if up.returncode != 0:
-                pytest.skip(f"cannot bring loopback up in the private network namespace: {up.stderr.strip()}")
-            yield
-        finally:
-            if libc.setns(home.fileno(), CLONE_NEWNET) != 0:
-                raise OSError(ctypes.get_errno(), "setns back to this thread's network namespace")
 
 
 def remove_tree(folder: Path) -> None:

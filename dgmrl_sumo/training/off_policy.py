@@ -10,11 +10,11 @@ from tqdm import tqdm
 from dgmrl_sumo.agents.factory import build_agent
 from dgmrl_sumo.agents.prior import ExpertPrior
 from dgmrl_sumo.agents.sac_kl import SACKLConfig
-from dgmrl_sumo.buffers.demos import DemoStates, concat_datasets, load_demos
+from dgmrl_sumo.buffers.demos import DemoStates, concat_datasets
 from dgmrl_sumo.buffers.replay import ReplayBuffer
-from dgmrl_sumo.envs.spec import ACTION_DIM, env_kwargs_of
+from dgmrl_sumo.envs.spec import ACTION_DIM
 from dgmrl_sumo.training.base import BaseTrainer
-from dgmrl_sumo.training.prior_pipeline import ensure_demos, ensure_prior, ensure_pushed
+from dgmrl_sumo.training.prior_pipeline import demonstration_datasets, ensure_prior
 
 
 class SACKLTrainer(BaseTrainer):
@@ -53,22 +53,17 @@ class SACKLTrainer(BaseTrainer):
         """The demonstrations the prior learnt from (the expert's clean episodes and, with
         prior.pushed_episodes, the pushed ones whose recovery states matter most off the expert's
         path), with the prior's mean and std per state: for sac.demo_kl and sac.pretrain_states demos."""
-        c, p = self.config, self.config["prior"]
-        env_kwargs = env_kwargs_of(c)
-        path = ensure_demos(c["scenario"], p["demo_episodes"], env_kwargs, seed=p["seed"], progress=self.progress)
-        datasets = [load_demos(path, episodes=p["demo_episodes"])]
-        if p["pushed_episodes"]:
-            pushed = ensure_pushed(c["scenario"], p["pushed_episodes"], p["push_sigma"], env_kwargs, p["seed"],
-                                   self.progress)
-            datasets.append(load_demos(pushed, episodes=p["pushed_episodes"]))
-        data = concat_datasets(datasets)
+        data = concat_datasets(demonstration_datasets(self.config, self.progress))
         chunks = [self.agent.prior_stats({k: data[k][s:s + 256] for k in self.agent.prior.obs_keys})
                   for s in range(0, len(data["actions"]), 256)]
         stats = {k: np.concatenate([ch[k] for ch in chunks]) for k in chunks[0]}
         return DemoStates(data, self.agent.obs_keys, stats)
 
-    def _demo_batch(self):
-        return None if self.demo_states is None else self.demo_states.sample(self.sac.batch_size, self.rng)
+    def _demo_batch(self, wanted: bool):
+        """A batch of demonstration states for the next update, where it reads one (`wanted`)."""
+        if not wanted or self.demo_states is None:
+            return None
+        return self.demo_states.sample(self.sac.batch_size, self.rng)
 
     def _train_state(self, full: bool) -> dict[str, Any]:
         state = {"agent": self.agent.state_dict()}
@@ -99,11 +94,12 @@ class SACKLTrainer(BaseTrainer):
             for _ in tqdm(range(int(sac.pretrain_updates)), desc="actor imitates the prior",
                           disable=not self.progress, leave=False):
                 losses = self.agent.update(self.buffer.sample(sac.batch_size, self.rng), imitate_prior=True,
-                                           demo_states=self._demo_batch())
+                                           demo_states=self._demo_batch(sac.pretrain_states == "demos"))
             if sac.pretrain_updates:
                 self.next_eval = min(self.next_eval, self.step)  # validation: the pre-trained actor is a candidate
         for _ in range(int(sac.updates_per_step) * n_env_steps):
-            losses = self.agent.update(self.buffer.sample(sac.batch_size, self.rng), demo_states=self._demo_batch())
+            losses = self.agent.update(self.buffer.sample(sac.batch_size, self.rng),
+                                       demo_states=self._demo_batch(sac.demo_kl > 0))
         return losses
 
     def _loop(self, total: int, bar) -> None:

@@ -171,8 +171,9 @@ def fit_prior(config: dict, data: dict, device: str = "cpu", progress: bool = Tr
     return prior
 
 
-def train_prior(config: dict, device: str = "cpu", progress: bool = True):
-    """Demonstrations -> prior -> DAgger rounds; the round that drove best on training traffic."""
+def demonstration_datasets(config: dict, progress: bool = True) -> list[dict[str, np.ndarray]]:
+    """The demonstrations a prior of this config learns from before any DAgger round: the expert's
+    clean episodes and, with prior.pushed_episodes, the pushed ones (recorded when missing)."""
     p, scenario = config["prior"], config["scenario"]
     env_kwargs = env_kwargs_of(config)
     demos = ensure_demos(scenario, p["demo_episodes"], env_kwargs, seed=p["seed"], progress=progress)
@@ -180,6 +181,14 @@ def train_prior(config: dict, device: str = "cpu", progress: bool = True):
     if p["pushed_episodes"]:
         pushed = ensure_pushed(scenario, p["pushed_episodes"], p["push_sigma"], env_kwargs, p["seed"], progress)
         datasets.append(load_demos(pushed, episodes=p["pushed_episodes"]))
+    return datasets
+
+
+def train_prior(config: dict, device: str = "cpu", progress: bool = True):
+    """Demonstrations -> prior -> DAgger rounds; the round that drove best on training traffic."""
+    p, scenario = config["prior"], config["scenario"]
+    env_kwargs = env_kwargs_of(config)
+    datasets = demonstration_datasets(config, progress)
     rounds: list[dict[str, Any]] = []
     best = None
     for r in range(p["dagger_rounds"] + 1):

@@ -45,6 +45,7 @@ sac:
   residual: false          # true: the actor corrects the prior (mean = prior mean + shift, std = prior std x scale,
                           # both zero at the start): RL starts from the prior itself, and acting reads the prior
   updates_per_step: 1      # gradient updates per environment step
+  n_step: 1                # the critics' target: an n-step return along the stored episode (1: the paper's one step)
   hidden: [256, 256]
   actor_encoder: detached  # detached: the actor reads the critic's encoder features; shared: and its KL term trains
                            # that encoder too (the Q term stays detached); separate: the actor has its own encoder;

@@ -36,6 +36,8 @@ policy the prior plus a learnt correction (PriorCorrectionHead, zero at the star
 policy is the prior, and acting reads the prior); ``actor_encoder="prior"`` makes the actor a copy
 of the prior's first member; ``demo_kl`` adds the KL to the prior on the prior's own demonstration
 states to every actor loss; ``pretrain_states="demos"`` takes the KL-only pre-training there.
+``n_step`` > 1 gives the critics an n-step target, r_t + ... + gamma^(m-1) r_(t+m-1) + gamma^m
+(1 - d) V_target(s_(t+m)) with m <= n (the buffer's window, cut at the episode's end).
 """
 
 from __future__ import annotations
@@ -101,6 +103,7 @@ class SACKLConfig(ConfigSection):
     demo_kl: float = 0.0  # weight of KL(pi || prior) on a batch of expert-demonstration states in every actor loss
     residual: bool = False  # the actor corrects the prior: pi = N(prior mean + shift, prior std x scale), zero at the start
     updates_per_step: int = 1
+    n_step: int = 1  # the critics' target: an n-step return from the buffer (1: the paper's one-step target)
     hidden: tuple[int, ...] = (256, 256)
     # critic features: "detached", or "shared" (KL trains them); "separate": its own encoder; "prior": a copy of
     # the expert prior's first member (its encoder and head), so that RL starts from a network that drives like it
@@ -138,6 +141,8 @@ class SACKLConfig(ConfigSection):
             raise UserInputError(f"sac.demo_kl: must be >= 0, got {self.demo_kl}")
         if self.demo_kl > 0 and not self.use_prior:
             raise UserInputError("sac.demo_kl needs an expert prior (sac.use_prior: true)")
+        if int(self.n_step) < 1:
+            raise UserInputError(f"sac.n_step: must be >= 1, got {self.n_step!r}")
         if int(self.pretrain_updates) < 0:
             raise UserInputError(f"sac.pretrain_updates: must be >= 0, got {self.pretrain_updates!r}")
         if self.alpha < 0:
@@ -423,7 +428,8 @@ class SACKL:
         feat = self.encoder(obs)
         with torch.no_grad():
             v_next = self.v_target(self.encoder_target(next_obs))
-            q_target = rew + self.cfg.gamma * (1.0 - done) * v_next
+            discount = self.cfg.gamma if batch.discounts is None else batch.discounts.to(dev).reshape(-1)
+            q_target = rew + discount * (1.0 - done) * v_next  # n-step batches: gamma^m and an m-step reward
         q1, q2 = self.q1(feat, act), self.q2(feat, act)
         q_loss = F.mse_loss(q1, q_target) + F.mse_loss(q2, q_target)
 

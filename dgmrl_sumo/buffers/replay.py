@@ -22,6 +22,12 @@ whose frames were overwritten is ever sampled, and the check costs one compariso
 
 ``capacity`` counts frames: transitions held = capacity - episode-start frames (1 per episode).
 
+n-step returns (``n_step`` > 1): each frame also links to the next frame of its episode, rebuilt
+from the backward links, so a sampled transition can follow its episode up to ``n_step - 1`` steps
+on: the reward is the discounted sum over those steps, ``next_obs`` the frame where they end and
+``discounts`` gamma^m for the m steps summed. The window stops early at the episode's end and at
+the stream's newest transition (a shorter window, still a valid bootstrapped target).
+
 Extras computed by the buffer (``extras_fn``): per-frame quantities of the observation ending at a
 frame (the frozen prior's mean/std) are computed in chunks of ``extras_chunk`` consecutive stamps,
 from stacks rebuilt here, once the chunk's last frame is written: one batched forward instead of one
@@ -62,7 +68,9 @@ class Batch:
     ``obs``/``next_obs``: dicts of stacked observations, same dtypes as the obs space (bev uint8).
     ``actions`` (B, act_dim) float32; ``rewards`` and ``dones`` (B,) float32, ``dones`` is
     ``terminated`` (truncated steps bootstrap). ``extras``/``next_extras``: per-frame extras
-    (see ``ReplayBuffer(extras=...)``) belonging to ``obs`` / ``next_obs``.
+    (see ``ReplayBuffer(extras=...)``) belonging to ``obs`` / ``next_obs``. ``discounts`` (B,):
+    the factor of the bootstrapped value of ``next_obs`` (gamma^m for an m-step return), or None
+    for one-step transitions (the learner's own gamma).
     """
 
     obs: dict[str, torch.Tensor]
@@ -72,6 +80,7 @@ class Batch:
     dones: torch.Tensor
     extras: dict[str, torch.Tensor] = field(default_factory=dict)
     next_extras: dict[str, torch.Tensor] = field(default_factory=dict)
+    discounts: torch.Tensor | None = None
 
 
 class ReplayBuffer:
@@ -92,6 +101,8 @@ class ReplayBuffer:
         extras_fn: optional function from a batch of observations (numpy dict) to the
             ``extras`` of each; the buffer then computes extras itself in chunks of
             ``extras_chunk`` frames (see the module doc) and ``add`` takes none.
+        n_step: transitions sampled as n-step returns discounted by ``gamma`` (see the module doc);
+            1 gives the stored one-step transitions.
     """
 
     def __init__(
@@ -106,11 +117,16 @@ class ReplayBuffer:
         check_consistency: bool = False,
         extras_fn: Callable[[Mapping[str, np.ndarray]], Mapping[str, np.ndarray]] | None = None,
         extras_chunk: int = 32,
+        n_step: int = 1,
+        gamma: float = 0.99,
     ):
         if capacity < 2:
             raise ValueError("capacity must be >= 2")
         if n_envs < 1:
             raise ValueError("n_envs must be >= 1")
+        if n_step < 1:
+            raise ValueError(f"n_step must be >= 1, got {n_step}")
+        self.n_step, self.gamma = int(n_step), float(gamma)
         self.capacity = int(capacity)
         self.act_dim = int(act_dim)
         self.n_envs = int(n_envs)
@@ -140,6 +156,7 @@ class ReplayBuffer:
             k: np.zeros((self.capacity,) + s, np.float32) for k, s in self.extra_spec.items()
         }
         self.prev = np.zeros(self.capacity, np.int64)  # stamp of previous frame (self at start)
+        self.succ = np.full(self.capacity, -1, np.int64)  # stamp of the next frame of its episode, -1 = none yet
         self.stamp = np.full(self.capacity, -1, np.int64)  # stamp held by the slot
         self.need = np.zeros(self.capacity, np.int64)  # oldest stamp the transition needs
         self.has_tr = np.zeros(self.capacity, bool)
@@ -173,6 +190,9 @@ class ReplayBuffer:
                 arr[slot] = extras[key][i]
         self.stamp[slot] = s
         self.prev[slot] = s if prev is None else prev
+        self.succ[slot] = -1
+        if prev is not None:
+            self.succ[prev % self.capacity] = s
         self.has_tr[slot] = False
         self.n_written += 1
         return slot
@@ -315,7 +335,7 @@ class ReplayBuffer:
         chain = self._chains(self.stamp[slots], self.H)
         obs, nxt = self._gather(chain)
         prev_slots = chain[:, 1] % self.capacity
-        return {
+        out = {
             "obs": obs, "next_obs": nxt,
             "actions": self.actions[slots], "rewards": self.rewards[slots],
             "dones": self.terminated[slots].astype(np.float32),
@@ -323,6 +343,34 @@ class ReplayBuffer:
             "next_extras": {k: a[slots] for k, a in self.extras.items()},
             "slots": slots,
         }
+        if self.n_step > 1:
+            ends, out["rewards"], out["dones"], out["discounts"] = self._n_step_returns(slots)
+            out["next_obs"] = self._gather(self._chains(self.stamp[ends], self.H - 1), next_only=True)
+            out["next_extras"] = {k: a[ends] for k, a in self.extras.items()}
+        return out
+
+    def _n_step_returns(self, slots: np.ndarray) -> tuple[np.ndarray, ...]:
+        """(end slots, discounted reward sums, terminated at the end, gamma^m) of the n-step windows
+        starting at the transitions ending in ``slots``."""
+        cur = self.stamp[slots].copy()
+        ret = self.rewards[slots].astype(np.float64)
+        done = self.terminated[slots].copy()
+        stopped = done | self.truncated[slots]
+        disc = np.full(len(slots), self.gamma)
+        limit = self.extras_upto if self.extras_fn is not None else self.n_written
+        for _ in range(self.n_step - 1):
+            nxt = self.succ[cur % self.capacity]
+            go = ~stopped & (nxt >= 0) & (nxt < limit)
+            if not go.any():
+                break
+            s = nxt[go] % self.capacity
+            ret[go] += disc[go] * self.rewards[s]
+            disc[go] *= self.gamma
+            done[go] = self.terminated[s]
+            stopped[go] = self.terminated[s] | self.truncated[s]
+            cur[go] = nxt[go]
+        return (cur % self.capacity, ret.astype(np.float32), done.astype(np.float32),
+                disc.astype(np.float32))
 
     def sample(self, batch_size: int, rng: np.random.Generator) -> Batch:
         """Uniformly sample ``batch_size`` complete transitions (with replacement)."""
@@ -338,6 +386,7 @@ class ReplayBuffer:
             dones=t(b["dones"]),
             extras={k: t(v) for k, v in b["extras"].items()},
             next_extras={k: t(v) for k, v in b["next_extras"].items()},
+            discounts=t(b["discounts"]) if "discounts" in b else None,
         )
 
     # ------------------------------------------------------------------ resume
@@ -389,3 +438,7 @@ class ReplayBuffer:
         # checkpoints older than extras_fn stored every frame's extras
         self.extras_upto = int(np.asarray(sd["extras_upto"])[0]) if "extras_upto" in sd else n_written
         self._recent = [[int(x) for x in row if x >= 0] for row in np.asarray(sd["recent"])]
+        self.succ[:] = -1  # the forward links follow from the backward ones
+        linked = np.flatnonzero((self.stamp[:size] >= 0) & (self.prev[:size] != self.stamp[:size]))
+        linked = linked[self.stamp[self.prev[linked] % self.capacity] == self.prev[linked]]  # predecessor still held
+        self.succ[self.prev[linked] % self.capacity] = self.stamp[linked]

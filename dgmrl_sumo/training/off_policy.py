@@ -46,7 +46,8 @@ class SACKLTrainer(BaseTrainer):
         # the frozen prior's mean/std per frame, computed by the buffer in batched chunks
         self.buffer = ReplayBuffer(self.sac.buffer_size, self.venv.single_observation_space, ACTION_DIM,
                                    n_envs=c["n_envs"], extras=extras,
-                                   extras_fn=self.agent.prior_stats if extras else None)
+                                   extras_fn=self.agent.prior_stats if extras else None,
+                                   n_step=int(self.sac.n_step), gamma=self.sac.gamma)
         self.demo_states = self._demo_states() if self.agent.uses_demo_states() else None
 
     def _demo_states(self) -> DemoStates:

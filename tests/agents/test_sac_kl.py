@@ -6,7 +6,7 @@ import shutil
 import numpy as np
 import pytest
 import torch
-from helpers.sac_kl import SPACE, TINY, fixed_batch, random_obs, tiny_enc, tiny_prior
+from helpers.sac_kl import SPACE, TINY, B, fixed_batch, random_obs, tiny_enc, tiny_prior
 
 from dgmrl_sumo.agents import SACKL, SACKLConfig
 from dgmrl_sumo.agents.distributions import kl_diag_gaussians
@@ -190,6 +190,23 @@ def test_reported_losses_are_the_paper_equations(kl_in_value):
     assert out["kl"] == pytest.approx(float(kl.mean()), rel=1e-5)
 
 
+def test_n_step_batch_bootstraps_with_its_own_discounts():
+    """An n-step batch's target is r + discounts (1 - d) V_target(s'), not r + gamma (...)."""
+    torch.manual_seed(0)
+    agent = SACKL(SPACE, 2, tiny_enc(modalities="graph", graph_encoder="gcn"),
+                  SACKLConfig(hidden=(16,), n_step=3), prior=tiny_prior())
+    batch = fixed_batch(4, n=4)
+    batch.discounts = torch.tensor([0.99 ** 3, 0.99, 0.0, 0.5])
+    with torch.no_grad():
+        for p in agent.v_target.parameters():
+            p.add_(0.3)  # a V_target far from zero, so the discount shows in the loss
+        feat = agent.encoder(batch.obs)
+        v_next = agent.v_target(agent.encoder_target(batch.next_obs))
+        y = batch.rewards + batch.discounts * (1 - batch.dones) * v_next
+        q_loss = ((agent.q1(feat, batch.actions) - y) ** 2).mean() + ((agent.q2(feat, batch.actions) - y) ** 2).mean()
+    assert agent.update(batch)["q_loss"] == pytest.approx(float(q_loss), rel=1e-5)
+
+
 def test_target_is_polyak_average_and_benchmark_runs():
     torch.manual_seed(0)
     agent = SACKL(SPACE, 2, tiny_enc(modalities="graph", graph_encoder="gcn"),
@@ -224,8 +241,9 @@ def test_squashed_log_prob_matches_torch():
 @pytest.mark.skipif(shutil.which("g++") is None and shutil.which("c++") is None,
                     reason="torch.compile on the CPU needs a C++ compiler")
 def test_compiled_graph_encoder_learns_the_same_as_eager():
-    """`compile: true` is a speed option only: the same updates and actions within float tolerance."""
-    enc = tiny_enc(modalities="both", graph_encoder="stc_dgnn", fusion="attention")
+    """`compile: true` is a speed option only: the same updates and actions within float tolerance.
+    (One graph layer and one batch size: each more costs the suite a minute of C++ compiling.)"""
+    enc = tiny_enc(modalities="both", graph_encoder="stc_dgnn", fusion="attention", graph_layers=1)
     cfg = SACKLConfig(lr=1e-3, hidden=(32, 32), seed=1)
     eager = SACKL(SPACE, 2, enc, cfg, prior=tiny_prior())
     compiled = SACKL(SPACE, 2, enc, cfg, prior=tiny_prior()).compile()
@@ -240,5 +258,5 @@ def test_compiled_graph_encoder_learns_the_same_as_eager():
         for (name, p), (_, q) in zip(eager.nets.named_parameters(), compiled.nets.named_parameters()):
             if p.grad is not None:
                 torch.testing.assert_close(q.grad, p.grad, rtol=1e-3, atol=1e-6, msg=lambda m, name=name: f"{name}: {m}")
-    obs = random_obs(1, np.random.default_rng(9))
+    obs = random_obs(B, np.random.default_rng(9))  # the updates' batch size: no other graph to compile
     np.testing.assert_allclose(compiled.act(obs, deterministic=True), eager.act(obs, deterministic=True), atol=1e-5)

@@ -15,7 +15,7 @@ from pathlib import Path
 import pytest
 import yaml
 from helpers import FAULTS
-from helpers.campaign import KILL_AT, STEPS, alive, prepared, tiny_campaign, wait_for
+from helpers.campaign import KILL_AT, RAY_START_S, STEPS, alive, prepared, tiny_campaign, wait_for
 from helpers.netns import loopback_only
 from helpers.training import assert_same_tensors, log_without_wall_time
 
@@ -181,6 +181,7 @@ def test_ray_retries_a_killed_task_which_resumes(request, tiny_prior, tmp_path, 
     marker = kill_env(monkeypatch, tmp_path)
     campaign = prepared(tmp_path, tiny_prior)
     monkeypatch.setenv("RAY_memory_monitor_refresh_ms", "0")  # only our kill: no Ray OOM kills on a busy machine
+    monkeypatch.setenv("RAY_gcs_server_port_wait_time_s", str(RAY_START_S))  # a busy machine's GCS starts late
     with loopback_only(required=False):  # as the cluster tests, which may have run in this worker before
         ray.init(address="local", num_cpus=2, include_dashboard=False, log_to_driver=False)
         try:

@@ -27,7 +27,7 @@ from pathlib import Path
 
 import pytest
 from helpers import FAULTS
-from helpers.campaign import KILL_AT, alive, tiny_campaign, wait_for
+from helpers.campaign import KILL_AT, RAY_START_S, alive, tiny_campaign, wait_for
 from helpers.netns import loopback_only
 from helpers.training import log_without_wall_time
 
@@ -69,7 +69,8 @@ def fault_env(monkeypatch, tmp_path: Path, gate_match: str, die_match: str | Non
                        "DGMRL_CACHE": str(tmp_path / "cache"), "DGMRL_TEST_TRACE": str(trace_file),
                        "DGMRL_TEST_GATE": str(gate), "DGMRL_TEST_GATE_AT": str(KILL_AT),
                        "DGMRL_TEST_GATE_MATCH": gate_match, "RAY_AUTH_TOKEN_PATH": str(token),
-                       "RAY_memory_monitor_refresh_ms": "0"}.items():  # only our faults: no OOM kills when busy
+                       "RAY_memory_monitor_refresh_ms": "0",  # only our faults: no OOM kills when busy
+                       "RAY_gcs_server_port_wait_time_s": str(RAY_START_S)}.items():  # a busy machine's GCS starts late
         monkeypatch.setenv(key, value)
     if die_match:
         monkeypatch.setenv("DGMRL_TEST_DIE_MATCH", die_match)

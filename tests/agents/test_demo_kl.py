@@ -102,18 +102,20 @@ def test_bad_demo_settings_are_refused(setting, message):
 @pytest.mark.slow
 def test_a_run_with_demo_kl_trains_on_the_priors_demonstrations(tmp_path, monkeypatch):
     """The trainer hands every update a batch of the prior's own demonstration states with the
-    prior's mean and std; pre-training on demos reads them too."""
+    prior's mean and std; pre-training on demos reads them too. (With sac.n_step the replay batches
+    are n-step ones, each with its own discount.)"""
     monkeypatch.setattr(pipeline, "DATA_DIR", tmp_path / "data")
     args = argparse.Namespace(scenario="left_turn", algo="eprl", seed=0, steps=140, out=str(tmp_path / "run"),
                               resume=False, device="cpu", config=None, quiet=True,
                               set=TINY_RUN + ["env.max_steps=60", "sac.warmup_steps=100", "sac.demo_kl=1.0",
-                                              "sac.pretrain_updates=3", "sac.pretrain_states=demos"])
+                                              "sac.pretrain_updates=3", "sac.pretrain_states=demos", "sac.n_step=4"])
     config, run_dir = config_from_args(args)
-    seen = []
+    seen, discounts = [], []
     real_update = SACKL.update
 
     def recording_update(self, batch, imitate_prior=False, demo_states=None):
         seen.append((imitate_prior, demo_states))
+        discounts.append(batch.discounts)
         return real_update(self, batch, imitate_prior=imitate_prior, demo_states=demo_states)
 
     monkeypatch.setattr(SACKL, "update", recording_update)
@@ -121,6 +123,9 @@ def test_a_run_with_demo_kl_trains_on_the_priors_demonstrations(tmp_path, monkey
     trainer.run()
     assert [imitate for imitate, _ in seen[:3]] == [True] * 3 and len(seen) == 3 + 40
     assert all(d is not None and len(d[PRIOR_MEAN]) == config["sac"]["batch_size"] for _, d in seen)
+    gamma = config["sac"]["gamma"]
+    assert all(((d <= gamma + 1e-6) & (d >= gamma ** 4 - 1e-6)).all() for d in discounts)
+    assert any((d < gamma - 1e-6).any() for d in discounts)  # some windows reach past their first step
     # the clean demonstrations first, then the pushed ones; each state with the prior's own mean
     clean = load_demos(pipeline.demos_path("left_turn"), episodes=config["prior"]["demo_episodes"])
     n = len(clean["actions"])

@@ -37,11 +37,17 @@ def descendants(pid: int) -> set[int]:
     return found
 
 
+def sigint_default() -> None:
+    """SIGINT as in a terminal's foreground job: a suite started in the background (`cmd &` in a
+    script) ignores SIGINT, and a command started with it ignored would ignore the Ctrl-C too."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def ctrl_c(argv: list[str], env: dict, ready) -> tuple[int, str, set[int]]:
     """Start the command in its own process group, Ctrl-C it once ready(pid) holds: (exit code,
     stderr, the processes below it that outlive it by a minute)."""
     proc = subprocess.Popen([sys.executable, "-m", "dgmrl_sumo", *argv], env=env, start_new_session=True,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, preexec_fn=sigint_default)
     try:
         assert wait_for(lambda: proc.poll() is None and ready(proc.pid), 300), "never ready for the Ctrl-C"
         below = descendants(proc.pid)

@@ -17,7 +17,7 @@ from dgmrl_sumo.core.config import parse_set
 from dgmrl_sumo.training import prior_pipeline as pipeline
 from helpers.training import TINY
 
-RAY_START_S = 180  # how long a Ray node's GCS may take to start on a busy 2-core machine (Ray's default: ~20 s)
+RAY_START_S = 60  # how long a Ray node's GCS may take to start on a busy 2-core machine (Ray's default: ~20 s)
 STEPS, KILL_AT = 300, 150  # last.pt every 100 steps: the kill comes 50 steps after one
 TINY_PRIOR = ["prior.members=1", "prior.dagger_rounds=0", "prior.pushed_episodes=0"]  # on top of TINY's
 

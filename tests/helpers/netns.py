@@ -1,8 +1,10 @@
 """A private network namespace holding only loopback, for the tests that start Ray.
 
-Ray swaps 127.0.0.1 for the machine's own address wherever it finds one, and a Ray driver that has
-once run inside such a namespace keeps process-wide state there: a later ray.init in the same test
-worker, outside one, waits for its own head for ever. So every test that starts Ray runs inside one.
+Ray swaps 127.0.0.1 for the machine's own address wherever it finds one, so its tests run in a
+namespace with loopback alone. One namespace serves every such test of a test process: Ray's gRPC
+keeps threads for the whole process, which stay in the namespace they were started in, so a second
+namespace (or the machine's own) would never reach a head started in the first: ray.init waits for
+its GCS until it gives up. Each test enters the process's namespace, made by the first.
 """
 import ctypes
 import os
@@ -12,29 +14,44 @@ from contextlib import contextmanager
 import pytest
 
 CLONE_NEWNET = 0x40000000  # linux/sched.h
+_private: dict[str, int] = {}  # "fd": this process's private namespace, once made
+
+
+def _enter_private(libc) -> str | None:
+    """Enter this process's private namespace (made and its loopback brought up on the first call);
+    None, or why it cannot be."""
+    if "fd" in _private:
+        return None if libc.setns(_private["fd"], CLONE_NEWNET) == 0 else f"setns: {os.strerror(ctypes.get_errno())}"
+    if libc.unshare(CLONE_NEWNET) != 0:
+        return f"unshare: {os.strerror(ctypes.get_errno())}"
+    try:
+        up = subprocess.run(["ip", "link", "set", "lo", "up"], capture_output=True, text=True)
+    except FileNotFoundError:
+        return "no `ip` command (iproute2) to bring loopback up in it"
+    if up.returncode != 0:
+        return f"cannot bring loopback up in it: {up.stderr.strip()}"
+    _private["fd"] = os.open("/proc/thread-self/ns/net", os.O_RDONLY)
+    return None
 
 
 @contextmanager
 def loopback_only(required: bool = True):
-    """The block in a new network namespace holding only loopback, for this thread and the
+    """The block in this process's loopback-only network namespace, for this thread and the
     processes and threads it starts; then back to this thread's own namespace. Where no such
     namespace can be made the test is skipped, or (required=False) runs in this one: no cluster test
-    can have run in this worker then either."""
+    can have run in this process then either."""
     libc = ctypes.CDLL(None, use_errno=True)
     with open("/proc/thread-self/ns/net") as home:
-        if libc.unshare(CLONE_NEWNET) != 0:
+        why = _enter_private(libc)
+        if why is not None:
+            if libc.setns(home.fileno(), CLONE_NEWNET) != 0:
+                raise OSError(ctypes.get_errno(), "setns back to this thread's network namespace")
             if not required:
                 yield
                 return
-            pytest.skip(f"no private network namespace here (unshare: {os.strerror(ctypes.get_errno())}), "
-                        "and Ray would use the machine's address: the cluster tests keep to loopback")
+            pytest.skip(f"no private network namespace here ({why}), and Ray would use the machine's "
+                        "address: the cluster tests keep to loopback")
         try:
-            try:
-                up = subprocess.run(["ip", "link", "set", "lo", "up"], capture_output=True, text=True)
-            except FileNotFoundError:
-                pytest.skip("no `ip` command (iproute2) to bring loopback up in a private network namespace")
-            if up.returncode != 0:
-                pytest.skip(f"cannot bring loopback up in the private network namespace: {up.stderr.strip()}")
             yield
         finally:
             if libc.setns(home.fileno(), CLONE_NEWNET) != 0:

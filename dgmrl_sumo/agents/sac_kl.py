@@ -86,7 +86,7 @@ ACTING_NETS, ACTING_NETS_SEPARATE = ("encoder", "actor"), ("actor_encoder", "act
 class SACKLConfig(ConfigSection):
     """The `sac:` block of a config, field for field (experiments/defaults.yaml documents each key;
     ``squash`` and ``seed`` are set by code). ``buffer_size``, ``warmup_steps``, ``warmup_policy``,
-    ``updates_per_step`` and ``use_prior`` are read by the trainer."""
+    ``updates_per_step``, ``n_step`` and ``use_prior`` are read by the trainer."""
 
     SECTION = "sac"
 

@@ -103,6 +103,7 @@ class ReplayBuffer:
             ``extras_chunk`` frames (see the module doc) and ``add`` takes none.
         n_step: transitions sampled as n-step returns discounted by ``gamma`` (see the module doc);
             1 gives the stored one-step transitions.
+        gamma: the learner's discount, needed (only) with ``n_step`` > 1.
     """
 
     def __init__(
@@ -118,7 +119,7 @@ class ReplayBuffer:
         extras_fn: Callable[[Mapping[str, np.ndarray]], Mapping[str, np.ndarray]] | None = None,
         extras_chunk: int = 32,
         n_step: int = 1,
-        gamma: float = 0.99,
+        gamma: float | None = None,
     ):
         if capacity < 2:
             raise ValueError("capacity must be >= 2")
@@ -126,7 +127,9 @@ class ReplayBuffer:
             raise ValueError("n_envs must be >= 1")
         if n_step < 1:
             raise ValueError(f"n_step must be >= 1, got {n_step}")
-        self.n_step, self.gamma = int(n_step), float(gamma)
+        if n_step > 1 and gamma is None:
+            raise ValueError("n_step > 1 needs the learner's gamma")
+        self.n_step, self.gamma = int(n_step), gamma
         self.capacity = int(capacity)
         self.act_dim = int(act_dim)
         self.n_envs = int(n_envs)
@@ -333,20 +336,18 @@ class ReplayBuffer:
             raise ValueError("sample: the buffer holds no complete transition yet")
         slots = idx[rng.integers(0, len(idx), size=batch_size)]
         chain = self._chains(self.stamp[slots], self.H)
-        obs, nxt = self._gather(chain)
         prev_slots = chain[:, 1] % self.capacity
-        out = {
-            "obs": obs, "next_obs": nxt,
-            "actions": self.actions[slots], "rewards": self.rewards[slots],
-            "dones": self.terminated[slots].astype(np.float32),
-            "extras": {k: a[prev_slots] for k, a in self.extras.items()},
-            "next_extras": {k: a[slots] for k, a in self.extras.items()},
-            "slots": slots,
-        }
-        if self.n_step > 1:
+        out = {"actions": self.actions[slots], "extras": {k: a[prev_slots] for k, a in self.extras.items()},
+               "slots": slots}
+        if self.n_step == 1:
+            out["obs"], out["next_obs"] = self._gather(chain)
+            ends = slots
+            out["rewards"], out["dones"] = self.rewards[slots], self.terminated[slots].astype(np.float32)
+        else:  # obs: the stack ending one frame before the newest; next_obs: where the window ends
+            out["obs"] = self._gather(chain[:, 1:], next_only=True)
             ends, out["rewards"], out["dones"], out["discounts"] = self._n_step_returns(slots)
             out["next_obs"] = self._gather(self._chains(self.stamp[ends], self.H - 1), next_only=True)
-            out["next_extras"] = {k: a[ends] for k, a in self.extras.items()}
+        out["next_extras"] = {k: a[ends] for k, a in self.extras.items()}
         return out
 
     def _n_step_returns(self, slots: np.ndarray) -> tuple[np.ndarray, ...]:

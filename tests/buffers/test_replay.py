@@ -115,8 +115,8 @@ def run_env(buf, n_envs, steps, seed, max_len=9, every=None, check=None):
             truth[int(ids[i])] = dict(
                 obs={k: v[i].copy() for k, v in obs.items()},
                 next_obs={k: v[i].copy() for k, v in nxt.items()},
-                reward=rew[i], done=float(term[i]), oldest=chain[-8] if len(chain) >= 8
-                else chain[0])
+                reward=rew[i], done=float(term[i]), end=bool(term[i] or trunc[i]), env=i,
+                oldest=chain[-8] if len(chain) >= 8 else chain[0])
             if term[i] or trunc[i]:
                 stream_frames[i] = []
         obs = nxt
@@ -355,35 +355,23 @@ def test_extras_fn_resume_mid_chunk_equals_uninterrupted():
         np.testing.assert_array_equal(resumed.state_dict()[k], v, err_msg=k)
 
 
-def drive_episodes(buf, n_envs, steps, seed, max_len=9):
-    """Drive the fake env into ``buf``; {id: transition} and each env's episodes as lists of ids."""
-    rng = np.random.default_rng(seed)
-    env = FakeVecEnv(n_envs, rng, max_len)
-    obs = env.reset()
-    truth, episodes, current = {}, [], [[] for _ in range(n_envs)]
-    for step in range(steps):
-        act = rng.uniform(-1, 1, (n_envs, 2)).astype(np.float32)
-        act[:, 0] = np.arange(step * n_envs, (step + 1) * n_envs)
-        nxt, rew, term, trunc, valid = env.step()
-        buf.add(obs, act, rew, nxt, term, trunc, valid=valid)
-        for i in np.flatnonzero(valid):
-            tid = int(act[i, 0])
-            truth[tid] = dict(next_obs={k: v[i].copy() for k, v in nxt.items()}, reward=float(rew[i]),
-                              term=bool(term[i]), end=bool(term[i] or trunc[i]))
-            current[i].append(tid)
-            if term[i] or trunc[i]:
-                episodes.append(current[i])
-                current[i] = []
-        obs = nxt
-    return truth, episodes + [c for c in current if c]
 
+def episodes_of(truth):
+    """The transition ids of ``run_env``'s ground truth, episode by episode (ids grow with the step)."""
+    episodes, current = [], {}
+    for tid in sorted(truth):
+        env = truth[tid]["env"]
+        current.setdefault(env, []).append(tid)
+        if truth[tid]["end"]:
+            episodes.append(current.pop(env))
+    return episodes + list(current.values())
 
 @pytest.mark.parametrize("n_step,n_envs,capacity", [(3, 1, 500), (5, 3, 500), (4, 2, 53)])
 def test_n_step_samples_sum_the_episode_rewards_up_to_its_end(n_step, n_envs, capacity):
     gamma = 0.9
     buf = ReplayBuffer(capacity, SPACE, 2, n_envs=n_envs, n_step=n_step, gamma=gamma)
-    truth, episodes = drive_episodes(buf, n_envs, 150, seed=3)
-    following = {tid: ep[j:j + n_step] for ep in episodes for j, tid in enumerate(ep)}
+    truth, _ = run_env(buf, n_envs, 150, seed=3)
+    following = {tid: ep[j:j + n_step] for ep in episodes_of(truth) for j, tid in enumerate(ep)}
     b = buf.sample_numpy(400, np.random.default_rng(0))
     windows = 0
     for j, tid in enumerate(b["actions"][:, 0].astype(np.int64)):
@@ -394,19 +382,20 @@ def test_n_step_samples_sum_the_episode_rewards_up_to_its_end(n_step, n_envs, ca
         expected = sum(gamma ** k * truth[w]["reward"] for k, w in enumerate(window))
         assert b["rewards"][j] == pytest.approx(expected, rel=1e-5, abs=1e-5)
         assert b["discounts"][j] == pytest.approx(gamma ** len(window))
-        assert b["dones"][j] == float(truth[window[-1]]["term"])
+        assert b["dones"][j] == truth[window[-1]]["done"]
         for k in SPACE:
+            np.testing.assert_array_equal(b["obs"][k][j], truth[int(tid)]["obs"][k], err_msg=k)
             np.testing.assert_array_equal(b["next_obs"][k][j], truth[window[-1]]["next_obs"][k], err_msg=k)
     assert windows > 100  # most samples reach past their first step
 
 
 def test_one_step_buffer_has_no_discounts_and_n_step_survives_resume():
     one = ReplayBuffer(300, SPACE, 2, n_envs=2)
-    drive_episodes(one, 2, 60, seed=5)
+    run_env(one, 2, 60, seed=5)
     assert "discounts" not in one.sample_numpy(8, np.random.default_rng(0))
     assert one.sample(8, np.random.default_rng(0)).discounts is None
     buf = ReplayBuffer(97, SPACE, 2, n_envs=2, n_step=4, gamma=0.95)
-    drive_episodes(buf, 2, 200, seed=5)  # wraps the ring: some predecessors are overwritten
+    run_env(buf, 2, 200, seed=5)  # wraps the ring: some predecessors are overwritten
     again = ReplayBuffer(97, SPACE, 2, n_envs=2, n_step=4, gamma=0.95)
     again.load_state_dict(buf.state_dict())
     np.testing.assert_array_equal(again.succ, buf.succ)
@@ -415,6 +404,8 @@ def test_one_step_buffer_has_no_discounts_and_n_step_survives_resume():
         np.testing.assert_array_equal(a[key], b[key])
 
 
-def test_n_step_must_be_positive():
+def test_n_step_must_be_positive_and_know_gamma():
     with pytest.raises(ValueError, match="n_step must be >= 1"):
-        ReplayBuffer(50, SPACE, 2, n_step=0)
+        ReplayBuffer(50, SPACE, 2, n_step=0, gamma=0.99)
+    with pytest.raises(ValueError, match="n_step > 1 needs the learner's gamma"):
+        ReplayBuffer(50, SPACE, 2, n_step=3)

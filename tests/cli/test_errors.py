@@ -43,6 +43,7 @@ def test_an_unwritable_output_is_one_line_before_any_work(tmp_path, blocker, arg
     ("eprl", "select.rule=bogus", "select.rule: unknown value 'bogus'"),
     ("eprl", "env.action_repeat=0", "env.action_repeat: must be an integer >= 1"),
     ("eprl", "sac.warmup_policy=expert", "sac.warmup_policy: unknown value 'expert'"),
+    ("eprl", "sac.n_step=0", "sac.n_step: must be >= 1, got 0"),
 ])
 @pytest.mark.slow
 def test_a_bad_agent_setting_is_one_line_before_the_run_folder_exists(tmp_path, algo, setting, shown):

@@ -47,7 +47,7 @@ class Plan:
 
 
 FULL = Plan(bench_steps=300, train_steps=400, warmup=100)
-QUICK = Plan(bench_steps=4, train_steps=120, warmup=40,
+QUICK = Plan(bench_steps=4, train_steps=60, warmup=20,
              sets=("encoder.cnn_channels=[4,8,8,8]", "encoder.image_dim=16", "encoder.graph_hidden=8",
                    "encoder.attention_heads=2", "sac.hidden=[32,32]", "sac.batch_size=8", "sac.buffer_size=1000",
                    "prior.members=1", "prior.encoder.cnn_channels=[4,8,8,8]", "prior.encoder.image_dim=16",

@@ -176,6 +176,7 @@ def test_resume_point_is_last_json_only_when_written_with_last_pt(tmp_path):
 
 
 @pytest.mark.slow
+@pytest.mark.xdist_group("ray_cluster")  # one Ray cluster at a time: two would share 2 cores with each other
 def test_ray_retries_a_killed_task_which_resumes(request, tiny_prior, tmp_path, monkeypatch):
     ray = pytest.importorskip("ray")
     marker = kill_env(monkeypatch, tmp_path)

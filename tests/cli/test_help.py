@@ -7,6 +7,7 @@ import sys
 import pytest
 import torch
 from helpers import ROOT
+from helpers.cli import run_script
 
 from dgmrl_sumo import __version__
 from dgmrl_sumo.cli import build_parser
@@ -77,6 +78,6 @@ def test_version_names_package_torch_and_sumo():
                          ids=lambda p: p.name)
 def test_experiment_scripts_start(script):
     """The scripts behind the figures of docs/ still import what they use and show their help."""
-    done = subprocess.run([sys.executable, str(script), "--help"], capture_output=True, text=True, timeout=120)
+    done = run_script(script, "--help", timeout=120)
     assert done.returncode == 0, done.stderr[-800:]
     assert "usage" in done.stdout.lower()

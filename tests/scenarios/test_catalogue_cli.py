@@ -1,11 +1,10 @@
 """The scenario catalogue, config schema, `make nets` output and CLI error handling."""
 import os
 import shutil
-import subprocess
-import sys
 
 import pytest
 import yaml
+from helpers.cli import run_cli
 from helpers.sumo_probe import probe_load_in_subprocess
 
 from dgmrl_sumo.core.config import load_config, merge, parse_set
@@ -16,11 +15,6 @@ from dgmrl_sumo.scenarios.netconvert import build_networks, netconvert
 from dgmrl_sumo.scenarios.validation import validate_net
 
 SCENARIOS = ["left_turn", "roundabout_easy", "roundabout_medium", "roundabout_hard"]
-
-
-def run_cli(*args, cwd=PROJECT_ROOT):
-    return subprocess.run([sys.executable, "-m", "dgmrl_sumo", *args], capture_output=True, text=True, cwd=cwd,
-                          timeout=120)
 
 
 def test_catalogue_loads_with_its_files():

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -20,6 +21,7 @@ import torch
 from dgmrl_sumo.agents.common import load_checkpoint, obs_to_tensors
 from dgmrl_sumo.agents.prior import ExpertPrior
 from dgmrl_sumo.agents.sac_kl import SACKL
+from dgmrl_sumo.core.errors import UserInputError
 from dgmrl_sumo.envs.driving_env import DrivingEnv
 from dgmrl_sumo.rollout.episodes import run_episode
 
@@ -35,10 +37,12 @@ class Driver:
         pass
 
     def act(self, obs) -> np.ndarray:
-        actor = self.agent.act(obs, deterministic=True)
+        if self.kind == "actor":
+            return self.agent.act(obs, deterministic=True)
         prior = np.asarray(self.prior.act(obs, deterministic=True), dtype=np.float32)
-        if self.kind != "floor":
-            return actor if self.kind == "actor" else prior
+        if self.kind == "prior":
+            return prior
+        actor = self.agent.act(obs, deterministic=True)
         t, _ = obs_to_tensors(obs, self.agent.obs_keys, self.agent.spec, self.agent.device)
         with torch.no_grad():
             feat = self.agent.encoder(t)
@@ -80,4 +84,8 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    try:
+        main()
+    except UserInputError as exc:  # a bad scenario, shift or run folder: one line, exit 2
+        print(f"{Path(__file__).name}: {exc}", file=sys.stderr)
+        raise SystemExit(2) from None

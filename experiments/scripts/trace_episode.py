@@ -1,4 +1,4 @@
-"""Where does a policy's episode go? The ego's edge, lane, position and speed, and the policy's action,
+"""Where does a policy's episode go? The ego's edge, lane, position (x, y) and speed, and the policy's action,
 every few steps of test episodes, in distribution or under a shift (the probes behind docs/generalisation.md).
 
     .venv/bin/python experiments/scripts/trace_episode.py left_turn --shift more_lanes --policy prior --seeds 0 1
@@ -12,13 +12,16 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
+from pathlib import Path
 
 import numpy as np
 import torch
 
+from dgmrl_sumo.core.errors import UserInputError
 from dgmrl_sumo.core.paths import CHECKPOINTS_DIR
 from dgmrl_sumo.drivers.learned import load_policy
-from dgmrl_sumo.envs.driving_env import DrivingEnv, _session
+from dgmrl_sumo.envs.driving_env import DrivingEnv
 from dgmrl_sumo.scenarios.catalogue import load_catalogue
 from dgmrl_sumo.scenarios.shifts import load_shifts
 
@@ -33,9 +36,16 @@ def main() -> None:
     a = p.parse_args()
     torch.set_num_threads(1)
     catalogue = load_catalogue()
+    if a.scenario not in catalogue:
+        raise UserInputError(f"scenario: unknown value {a.scenario!r} (choose from {', '.join(catalogue)})")
     scenario = catalogue[a.scenario]
     if a.shift:
-        scenario = load_shifts(catalogue=catalogue).select([a.shift])[0].applied(scenario)
+        shifts = load_shifts(catalogue=catalogue).shifts
+        if a.shift not in shifts:
+            raise UserInputError(f"--shift: unknown value {a.shift!r} (choose from {', '.join(shifts)})")
+        scenario = shifts[a.shift].applied(scenario)
+        if scenario is None:
+            raise UserInputError(f"--shift {a.shift}: does not apply to {a.scenario}")
     policy = (load_policy(prior=CHECKPOINTS_DIR / a.scenario / "prior.pt") if a.policy == "prior"
               else load_policy(run=a.policy))
     env = DrivingEnv(scenario, split="test")
@@ -48,10 +58,10 @@ def main() -> None:
             actions.append(action)
             obs, _, terminated, truncated, info = env.step(action)
             if step % a.every == 0:
-                edge, pos, lane = _session().ego_road()
-                print(json.dumps({"seed": seed, "step": step, "edge": edge, "lane": lane, "pos_m": round(pos, 1),
-                                  "speed": round(_session().ego_speed(), 2),
-                                  "action": [round(float(x), 2) for x in action]}))
+                (edge, lane), ego = env.ego_road, env.states.table[0]  # row 0: the ego
+                print(json.dumps({"seed": seed, "step": step, "edge": edge, "lane": lane,
+                                  "xy_m": [round(float(ego[0]), 1), round(float(ego[1]), 1)],
+                                  "speed": round(float(ego[3]), 2), "action": [round(float(x), 2) for x in action]}))
             step += 1
             if terminated or truncated:
                 break
@@ -63,4 +73,8 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    try:
+        main()
+    except UserInputError as exc:  # a bad scenario, shift or run folder: one line, exit 2
+        print(f"{Path(__file__).name}: {exc}", file=sys.stderr)
+        raise SystemExit(2) from None

@@ -80,13 +80,14 @@ class _WarmServer:
         line, self.pending = self.pending.split(b"\n", 1)
         return json.loads(line)
 
-    def run(self, argv: list[str], *, module: str | None = None, path: str | None = None, cwd=PROJECT_ROOT,
-            env: dict | None = None, timeout: float = TIMEOUT_S) -> subprocess.CompletedProcess:
+    def run(self, argv: list[str], *, module: str | None = None, path: str | None = None, env: dict | None = None,
+            timeout: float = TIMEOUT_S) -> subprocess.CompletedProcess:
+        """The command run in PROJECT_ROOT, as a fresh process started there would be."""
         if self.proc is None or self.proc.poll() is not None:
             self._start()
         with tempfile.TemporaryDirectory(prefix="cli_") as folder:
             out, err = Path(folder, "stdout"), Path(folder, "stderr")
-            request = {"argv": argv, "module": module, "path": path, "cwd": str(cwd),
+            request = {"argv": argv, "module": module, "path": path, "cwd": str(PROJECT_ROOT),
                        "env": env if env is not None else dict(os.environ), "stdout": str(out), "stderr": str(err)}
             self.proc.stdin.write((json.dumps(request) + "\n").encode())
             pid = self._reply(time.monotonic() + 60)["pid"]
@@ -101,10 +102,9 @@ class _WarmServer:
 _SERVER_OF_THIS_PROCESS = _WarmServer()
 
 
-def run_cli(*args, env=None, cwd=PROJECT_ROOT, timeout=TIMEOUT_S) -> subprocess.CompletedProcess:
+def run_cli(*args, env=None) -> subprocess.CompletedProcess:
     """`python -m dgmrl_sumo ARGS` (forked warm; env: variables added to this process's)."""
-    return _SERVER_OF_THIS_PROCESS.run(list(map(str, args)), module="dgmrl_sumo", cwd=cwd,
-                                       env={**os.environ, **(env or {})}, timeout=timeout)
+    return _SERVER_OF_THIS_PROCESS.run(list(map(str, args)), module="dgmrl_sumo", env={**os.environ, **(env or {})})
 
 
 def run_script(path, *args, timeout=TIMEOUT_S) -> subprocess.CompletedProcess:

@@ -1,0 +1,346 @@
+"""Learn when to override the expert prior: a Q-learned gate over lasting options (recipe screening, round 9)
+
+    .venv/bin/python experiments/scripts/gate_prior.py train left_turn --name gate_k5 --options follow stop
+    .venv/bin/python experiments/scripts/gate_prior.py evaluate runs/screen/gate_k5 --split val --seed 50 --episodes 150
+
+Every `--hold` simulation steps of 0.1 s a gate picks one option and keeps it for that long:
+`follow` (the scenario's committed prior drives, re-deciding every 0.1 s as it was trained to),
+`stop` (target speed 0, lane kept) or `go` (full speed, lane kept). So the decision lasts, which the
+rounds before found a one-step critic cannot value, while the prior keeps its 0.1 s reactions.
+
+The gate is a double DQN on frozen features of the prior (each member's encoder output and the
+mixture's mean and std): n-step targets over options, gamma per simulation step (gamma^hold per
+option), epsilon-greedy exploration. Its last layer starts at zero and ties go to `follow`, so the
+untrained gate is the prior itself. best.pt is chosen during training by the success of the greedy
+gate on validation reset seeds 0..select-episodes-1 (every `--select-every` simulation steps and at
+the end; ties to the later), as `select.rule: validation` does; the untrained gate is the prior, whose
+score on those episodes is measured once at the start. The run folder holds config.json,
+evaluations.csv, progress.jsonl, best.pt and last.pt (the gate's weights and counters; no replay
+buffer, so a killed run starts again rather than resuming).
+
+`evaluate` drives a run's best.pt greedily on a split (val or test) and prints one JSON line: success,
+collisions, timeouts, and the share of decisions that overrode the prior; with `--against-prior`, also
+the prior alone on the same episodes and the exact McNemar p-value of the pairing.
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch import nn
+
+from dgmrl_sumo.agents.common import obs_to_tensors
+from dgmrl_sumo.agents.distributions import mixture_moments
+from dgmrl_sumo.agents.prior import ExpertPrior
+from dgmrl_sumo.core.errors import UserInputError
+from dgmrl_sumo.core.paths import CHECKPOINTS_DIR, PROJECT_ROOT
+from dgmrl_sumo.envs.driving_env import DrivingEnv
+from dgmrl_sumo.evaluation.evaluate import evaluate_prior
+from dgmrl_sumo.evaluation.stats import mcnemar_exact_p
+from dgmrl_sumo.scenarios.catalogue import load_catalogue
+
+OPTION_ACTIONS = {"stop": np.array([-1.0, 0.0], np.float32), "go": np.array([1.0, 0.0], np.float32)}
+
+
+class PriorFeatures:
+    """The prior's mixture-mean action and the gate's input features for one observation."""
+
+    def __init__(self, prior: ExpertPrior) -> None:
+        self.prior = prior.eval()
+        self.dim = len(prior.members) * prior.members[0].encoder.out_dim + 2 * prior.act_dim
+
+    @torch.no_grad()
+    def __call__(self, obs) -> tuple[np.ndarray, np.ndarray]:
+        t, _ = obs_to_tensors(obs, self.prior.obs_keys, self.prior.spec, self.prior.device)
+        zs, means, stds = [], [], []
+        for member in self.prior.members:
+            z = member.encoder(t)
+            mean, std = member.head(z)
+            zs.append(z)
+            means.append(mean)
+            stds.append(std)
+        mean, std = mixture_moments(torch.stack(means), torch.stack(stds))
+        action = mean.clamp(-1.0, 1.0)[0].numpy()
+        return action, torch.cat([*zs, mean, std], dim=-1)[0].numpy()
+
+
+class GateQ(nn.Module):
+    """Q(s, option) from the prior's features; zero last layer, so every option starts equal."""
+
+    def __init__(self, in_dim: int, n_options: int, hidden: int = 256) -> None:
+        super().__init__()
+        self.net = nn.Sequential(nn.LayerNorm(in_dim), nn.Linear(in_dim, hidden), nn.ReLU(),
+                                 nn.Linear(hidden, hidden), nn.ReLU(), nn.Linear(hidden, n_options))
+        nn.init.zeros_(self.net[-1].weight)
+        nn.init.zeros_(self.net[-1].bias)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.net(x)
+
+
+class Gate:
+    """Drives an env by options; `choose` is greedy (ties to option 0, follow) or epsilon-greedy."""
+
+    def __init__(self, features: PriorFeatures, q: GateQ, options: list[str], hold: int, gamma: float) -> None:
+        self.features, self.q, self.options, self.hold, self.gamma = features, q, options, hold, gamma
+
+    def choose(self, feat: np.ndarray, epsilon: float, rng: np.random.Generator) -> int:
+        if epsilon > 0 and rng.random() < epsilon:
+            return int(rng.integers(len(self.options)))
+        with torch.no_grad():
+            return int(torch.argmax(self.q(torch.from_numpy(feat)[None]), dim=-1))
+
+    def run_option(self, env: DrivingEnv, obs, prior_action: np.ndarray, option: int):
+        """Hold `option` for up to `hold` steps: (obs, prior_action, feat, discounted reward, steps, terminated,
+        truncated, info), with the prior's action and the features of the state the option ends in."""
+        name, ret, feat = self.options[option], 0.0, None
+        for k in range(self.hold):
+            action = prior_action if name == "follow" else OPTION_ACTIONS[name]
+            obs, reward, terminated, truncated, info = env.step(action)
+            ret += self.gamma ** k * float(reward)
+            if terminated:
+                return obs, None, None, ret, k + 1, True, False, info
+            if truncated:  # a timeout bootstraps from the state it stopped in
+                return obs, None, self.features(obs)[1], ret, k + 1, False, True, info
+            if name == "follow" or k == self.hold - 1:
+                prior_action, feat = self.features(obs)
+        return obs, prior_action, feat, ret, self.hold, False, False, info
+
+    def episode(self, env: DrivingEnv, seed: int, epsilon: float = 0.0, rng: np.random.Generator | None = None,
+                record: list | None = None) -> dict:
+        """One episode; with `record`, appends (feat, option, reward, steps, terminated, next_feat) per decision."""
+        rng = rng or np.random.default_rng(0)
+        obs, _ = env.reset(seed=seed)
+        prior_action, feat = self.features(obs)
+        decisions = overrides = steps = 0
+        while True:
+            option = self.choose(feat, epsilon, rng)
+            obs, next_action, next_feat, ret, n, terminated, truncated, info = self.run_option(env, obs, prior_action,
+                                                                                              option)
+            decisions += 1
+            overrides += option != 0
+            steps += n
+            if record is not None:
+                record.append((feat, option, ret, n, terminated, next_feat if next_feat is not None else feat))
+            if terminated or truncated:
+                return {"seed": seed, "success": bool(info.get("is_success")), "collision": bool(info.get("collision")),
+                        "timeout": bool(truncated and not terminated), "steps": steps, "decisions": decisions,
+                        "overrides": overrides}
+            prior_action, feat = next_action, next_feat
+
+
+class NStepReplay:
+    """Decisions as n-step transitions: (feat, option, n-step return, discount to the bootstrap, done, feat_n)."""
+
+    def __init__(self, capacity: int, dim: int, gamma: float, n_step: int) -> None:
+        self.feat = np.zeros((capacity, dim), np.float32)
+        self.next_feat = np.zeros((capacity, dim), np.float32)
+        self.option = np.zeros(capacity, np.int64)
+        self.ret = np.zeros(capacity, np.float32)
+        self.discount = np.zeros(capacity, np.float32)
+        self.capacity, self.gamma, self.n_step, self.size, self.head = capacity, gamma, n_step, 0, 0
+
+    def add_episode(self, record: list) -> None:
+        for i in range(len(record)):
+            window = record[i:i + self.n_step]  # a terminal decision is always the episode's last
+            ret, scale = 0.0, 1.0
+            for _, _, reward, n, _, _ in window:
+                ret += scale * reward
+                scale *= self.gamma ** n
+            j = self.head
+            self.feat[j], self.option[j], self.ret[j] = record[i][0], record[i][1], ret
+            self.discount[j] = 0.0 if window[-1][4] else scale
+            self.next_feat[j] = window[-1][5]
+            self.head = (self.head + 1) % self.capacity
+            self.size = min(self.size + 1, self.capacity)
+
+    def sample(self, batch: int, rng: np.random.Generator):
+        idx = rng.integers(self.size, size=batch)
+        return (torch.from_numpy(self.feat[idx]), torch.from_numpy(self.option[idx]), torch.from_numpy(self.ret[idx]),
+                torch.from_numpy(self.discount[idx]), torch.from_numpy(self.next_feat[idx]))
+
+
+def update(q: GateQ, target: GateQ, opt: torch.optim.Optimizer, batch) -> float:
+    feat, option, ret, discount, next_feat = batch
+    with torch.no_grad():
+        best = q(next_feat).argmax(-1, keepdim=True)  # double DQN: the online net picks, the target values
+        y = ret + discount * target(next_feat).gather(-1, best).squeeze(-1)
+    loss = nn.functional.smooth_l1_loss(q(feat).gather(-1, option[:, None]).squeeze(-1), y)
+    opt.zero_grad()
+    loss.backward()
+    opt.step()
+    with torch.no_grad():
+        for p, tp in zip(q.parameters(), target.parameters()):
+            tp.lerp_(p, 0.005)
+    return loss.item()
+
+
+def validate(gate: Gate, scenario: str, episodes: int, seed: int = 0, split: str = "val",
+             rows_out: list | None = None) -> dict:
+    env = DrivingEnv(scenario, split=split)
+    rows = [gate.episode(env, s) for s in range(seed, seed + episodes)]
+    env.close()
+    if rows_out is not None:
+        rows_out.extend(rows)
+    n_dec = sum(r["decisions"] for r in rows)
+    return {"episodes": len(rows), "success": round(float(np.mean([r["success"] for r in rows])), 3),
+            "collisions": sum(r["collision"] for r in rows), "timeouts": sum(r["timeout"] for r in rows),
+            "override_share": round(sum(r["overrides"] for r in rows) / max(n_dec, 1), 3)}
+
+
+def load_prior(scenario: str) -> ExpertPrior:
+    path = CHECKPOINTS_DIR / scenario / "prior.pt"
+    if not path.is_file():
+        raise UserInputError(f"{path}: no committed prior for {scenario}")
+    return ExpertPrior.load(path)
+
+
+def train(a: argparse.Namespace) -> None:
+    run = PROJECT_ROOT / "runs" / "screen" / a.name
+    if run.exists():
+        raise UserInputError(f"{run}: already exists (choose another --name)")
+    run.mkdir(parents=True)
+    config = {k: v for k, v in vars(a).items() if k != "func"}
+    (run / "config.json").write_text(json.dumps(config, indent=2) + "\n")
+    rng = np.random.default_rng(a.seed)
+    torch.manual_seed(a.seed)
+    features = PriorFeatures(load_prior(a.scenario))
+    q, target = GateQ(features.dim, len(a.options)), GateQ(features.dim, len(a.options))
+    target.load_state_dict(q.state_dict())
+    opt = torch.optim.Adam(q.parameters(), lr=a.lr)
+    gate = Gate(features, q, a.options, a.hold, a.gamma)
+    replay = NStepReplay(a.buffer, features.dim, a.gamma, a.n_step)
+    evaluations = run / "evaluations.csv"
+    with evaluations.open("w", newline="") as f:
+        csv.writer(f).writerow(["sim_steps", "updates", "success", "collisions", "timeouts", "override_share"])
+    best = -1.0
+
+    def evaluate_and_keep(sim_steps: int, updates: int) -> None:
+        nonlocal best
+        res = validate(gate, a.scenario, a.select_episodes)
+        with evaluations.open("a", newline="") as f:
+            csv.writer(f).writerow([sim_steps, updates, res["success"], res["collisions"], res["timeouts"],
+                                    res["override_share"]])
+        if res["success"] >= best:
+            best = res["success"]
+            torch.save({"q": q.state_dict(), "sim_steps": sim_steps, "config": config}, run / "best.pt")
+        print(json.dumps({"validation": res, "sim_steps": sim_steps}), flush=True)
+
+    t0, sim_steps, updates, episode, next_eval = time.time(), 0, 0, 0, a.select_every
+    evaluate_and_keep(0, 0)
+    env = DrivingEnv(a.scenario, split="train")
+    log = (run / "progress.jsonl").open("a")
+    recent: list[dict] = []
+    max_episode = env.scenario.max_steps
+    while sim_steps + max_episode <= a.steps:  # an episode never runs past the budget
+        epsilon = a.warmup_epsilon if sim_steps < a.warmup else a.epsilon
+        record: list = []
+        res = gate.episode(env, a.seed * 100_003 + episode, epsilon, rng, record)
+        replay.add_episode(record)
+        episode += 1
+        sim_steps += res["steps"]
+        losses = []
+        if sim_steps >= a.warmup:
+            for _ in range(int(round(a.updates_per_decision * len(record)))):
+                losses.append(update(q, target, opt, replay.sample(a.batch, rng)))
+                updates += 1
+        recent = (recent + [res])[-20:]
+        log.write(json.dumps({"episode": episode, "sim_steps": sim_steps, "updates": updates, **res,
+                              "loss": round(float(np.mean(losses)), 5) if losses else None,
+                              "success_last20": round(float(np.mean([r["success"] for r in recent])), 3),
+                              "wall_s": round(time.time() - t0, 1)}) + "\n")
+        log.flush()
+        if sim_steps >= next_eval or sim_steps + max_episode > a.steps:
+            env.close()
+            evaluate_and_keep(sim_steps, updates)
+            torch.save({"q": q.state_dict(), "sim_steps": sim_steps, "config": config}, run / "last.pt")
+            env = DrivingEnv(a.scenario, split="train")
+            next_eval += a.select_every
+    print(json.dumps({"done": True, "sim_steps": sim_steps, "updates": updates, "episodes": episode,
+                      "wall_s": round(time.time() - t0, 1), "best_val": best}), flush=True)
+
+
+def evaluate(a: argparse.Namespace) -> None:
+    path = Path(a.run) / "best.pt"
+    if not path.is_file():
+        raise UserInputError(f"{path}: no such file (a gate_prior.py run folder holds best.pt)")
+    ck = torch.load(path, weights_only=False)
+    cfg = ck["config"]
+    features = PriorFeatures(load_prior(cfg["scenario"]))
+    q = GateQ(features.dim, len(cfg["options"]))
+    q.load_state_dict(ck["q"])
+    gate = Gate(features, q.eval(), cfg["options"], cfg["hold"], cfg["gamma"])
+    rows: list[dict] = []
+    res = validate(gate, cfg["scenario"], a.episodes, a.seed, a.split, rows)
+    if a.out:
+        with open(a.out, "w", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=list(rows[0]))
+            w.writeheader()
+            w.writerows(rows)
+    out = {"run": a.run, "best_sim_steps": ck["sim_steps"], "split": a.split, "seed": a.seed, **res}
+    if a.against_prior:  # the prior alone on the same episodes, from (or into) the evaluation store
+        prior = evaluate_prior(CHECKPOINTS_DIR / cfg["scenario"] / "prior.pt", cfg["scenario"], a.episodes,
+                               workers=1, progress=False, split=a.split, seed=a.seed)
+        base = {r.seed: bool(r.success) for r in prior}
+        wins = sum(r["success"] and not base[r["seed"]] for r in rows)
+        losses = sum(base[r["seed"]] and not r["success"] for r in rows)
+        out.update(prior_success=round(float(np.mean(list(base.values()))), 3), gate_only=wins, prior_only=losses,
+                   mcnemar_p=round(mcnemar_exact_p(wins, losses), 4))
+    print(json.dumps(out))
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    sub = p.add_subparsers(dest="command", required=True)
+    t = sub.add_parser("train", help="train a gate (runs/screen/NAME)")
+    t.add_argument("scenario")
+    t.add_argument("--name", required=True)
+    t.add_argument("--options", nargs="+", default=["follow", "stop"], choices=("follow", "stop", "go"))
+    t.add_argument("--hold", type=int, default=5, help="simulation steps of 0.1 s per decision")
+    t.add_argument("--steps", type=int, default=50_000, help="training simulation steps at most (no episode is started that could overrun them)")
+    t.add_argument("--warmup", type=int, default=5_000, help="simulation steps before the first update")
+    t.add_argument("--warmup-epsilon", type=float, default=0.3)
+    t.add_argument("--epsilon", type=float, default=0.1)
+    t.add_argument("--gamma", type=float, default=0.99, help="per simulation step")
+    t.add_argument("--n-step", type=int, default=4, help="options per target")
+    t.add_argument("--lr", type=float, default=3e-4)
+    t.add_argument("--batch", type=int, default=64)
+    t.add_argument("--buffer", type=int, default=20_000, help="decisions kept")
+    t.add_argument("--updates-per-decision", type=float, default=2.0)
+    t.add_argument("--select-every", type=int, default=10_000, help="simulation steps between validations")
+    t.add_argument("--select-episodes", type=int, default=50)
+    t.add_argument("--seed", type=int, default=0)
+    t.set_defaults(func=train)
+    e = sub.add_parser("evaluate", help="drive a run's best.pt greedily")
+    e.add_argument("run")
+    e.add_argument("--split", choices=("val", "test"), default="val")
+    e.add_argument("--seed", type=int, default=50, help="first reset seed")
+    e.add_argument("--episodes", type=int, default=150)
+    e.add_argument("--out", default=None, help="also write one CSV row per episode here")
+    e.add_argument("--against-prior", action="store_true",
+                   help="pair every episode with the prior alone on it (exact McNemar)")
+    e.set_defaults(func=evaluate)
+    a = p.parse_args()
+    torch.set_num_threads(1)
+    if a.command == "train":
+        if a.options[0] != "follow" or len(set(a.options)) != len(a.options):
+            raise UserInputError("--options: must start with follow and name each option once")
+        if a.scenario not in load_catalogue():
+            raise UserInputError(f"scenario: unknown value {a.scenario!r}")
+        if a.hold < 1 or a.n_step < 1 or a.steps < 1:
+            raise UserInputError("--hold, --n-step and --steps: must be >= 1")
+    a.func(a)
+
+
+if __name__ == "__main__":
+    try:
+        main()
+    except UserInputError as exc:
+        print(f"{Path(__file__).name}: {exc}", file=sys.stderr)
+        raise SystemExit(2) from None

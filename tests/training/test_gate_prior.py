@@ -1,0 +1,90 @@
+"""The option gate of experiments/scripts/gate_prior.py (recipe screening): n-step targets over
+options of different lengths, the untrained gate driving exactly like the prior, and an option that
+ends the episode in one of its sub-steps keeping that step's reward and ending there."""
+import importlib.util
+
+import numpy as np
+import pytest
+import torch
+
+from dgmrl_sumo.core.paths import PROJECT_ROOT
+
+spec = importlib.util.spec_from_file_location("gate_prior", PROJECT_ROOT / "experiments" / "scripts" / "gate_prior.py")
+gate_prior = importlib.util.module_from_spec(spec)
+spec.loader.exec_module(gate_prior)
+
+
+def decision(feat_value: float, option: int, reward: float, steps: int, terminated: bool, next_value: float):
+    return (np.full(3, feat_value, np.float32), option, reward, steps, terminated, np.full(3, next_value, np.float32))
+
+
+def test_n_step_targets_discount_by_the_simulation_steps_each_option_took():
+    gamma = 0.9
+    replay = gate_prior.NStepReplay(capacity=10, dim=3, gamma=gamma, n_step=2)
+    record = [decision(0, 0, 1.0, 5, False, 1), decision(1, 1, 2.0, 3, False, 2), decision(2, 0, 4.0, 2, True, 2)]
+    replay.add_episode(record)
+    assert replay.size == 3
+    # first: two options (5 then 3 steps), bootstrapped from the state after the second
+    assert replay.ret[0] == pytest.approx(1.0 + gamma ** 5 * 2.0)
+    assert replay.discount[0] == pytest.approx(gamma ** 8)
+    assert replay.next_feat[0][0] == 2
+    # second: its window holds the terminal decision, so nothing is bootstrapped
+    assert replay.ret[1] == pytest.approx(2.0 + gamma ** 3 * 4.0)
+    assert replay.discount[1] == 0.0
+    assert replay.ret[2] == pytest.approx(4.0) and replay.discount[2] == 0.0
+
+
+def test_the_replay_is_a_ring_of_its_capacity():
+    replay = gate_prior.NStepReplay(capacity=2, dim=3, gamma=0.9, n_step=1)
+    replay.add_episode([decision(v, 0, v, 1, False, v + 1) for v in (0.0, 1.0, 2.0)])
+    assert replay.size == 2
+    assert sorted(replay.feat[:, 0].tolist()) == [1.0, 2.0]
+
+
+class FakeFeatures:
+    """Prior features of a fake observation (a step counter): the prior always asks for speed 0.3."""
+
+    def __call__(self, obs):
+        return np.array([0.3, 0.0], np.float32), np.full(4, float(obs), np.float32)
+
+
+class FakeEnv:
+    """Counts steps; the episode ends with the goal (+1) at step `goal_at`; records the actions it got."""
+
+    def __init__(self, goal_at: int) -> None:
+        self.goal_at, self.t, self.actions = goal_at, 0, []
+
+    def reset(self, seed=None):
+        self.t, self.actions = 0, []
+        return 0, {}
+
+    def step(self, action):
+        self.actions.append(np.asarray(action).copy())
+        self.t += 1
+        done = self.t == self.goal_at
+        return self.t, float(done), done, False, {"is_success": done, "collision": False}
+
+
+def test_the_untrained_gate_follows_the_prior_at_every_step():
+    q = gate_prior.GateQ(in_dim=4, n_options=2)
+    gate = gate_prior.Gate(FakeFeatures(), q, ["follow", "stop"], hold=5, gamma=0.99)
+    env = FakeEnv(goal_at=12)
+    result = gate.episode(env, seed=0)
+    assert result["success"] and result["steps"] == 12 and result["overrides"] == 0
+    assert result["decisions"] == 3  # 5 + 5 + 2 steps
+    assert all(np.allclose(a, [0.3, 0.0]) for a in env.actions)
+
+
+def test_an_option_that_reaches_the_goal_mid_hold_ends_there_with_its_reward():
+    q = gate_prior.GateQ(in_dim=4, n_options=2)
+    with torch.no_grad():
+        q.net[-1].bias.copy_(torch.tensor([0.0, 1.0]))  # the gate now always stops
+    gate = gate_prior.Gate(FakeFeatures(), q, ["follow", "stop"], hold=5, gamma=0.9)
+    env = FakeEnv(goal_at=3)
+    record: list = []
+    result = gate.episode(env, seed=0, record=record)
+    assert len(env.actions) == 3 and all(np.allclose(a, [-1.0, 0.0]) for a in env.actions)
+    assert result["success"] and result["overrides"] == 1
+    (_, option, reward, steps, terminated, _), = record
+    assert option == 1 and steps == 3 and terminated
+    assert reward == pytest.approx(0.9 ** 2)  # the goal's +1, discounted to the option's start

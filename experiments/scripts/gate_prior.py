@@ -85,10 +85,22 @@ class GateQ(nn.Module):
 
 
 class Gate:
-    """Drives an env by options; `choose` is greedy (ties to option 0, follow) or epsilon-greedy."""
+    """Drives an env by options; `choose` is greedy (ties to option 0, follow) or epsilon-greedy.
 
-    def __init__(self, features: PriorFeatures, q: GateQ, options: list[str], hold: int, gamma: float) -> None:
+    With `max_steps` the gate is time-aware: its input also holds the share of the episode left and
+    how many overriding decisions in a row came just before, and a timeout is terminal (worth 0), as
+    Pardo et al. (2018, "Time limits in reinforcement learning") advise once time is in the state."""
+
+    def __init__(self, features: PriorFeatures, q: GateQ, options: list[str], hold: int, gamma: float,
+                 max_steps: int | None = None) -> None:
         self.features, self.q, self.options, self.hold, self.gamma = features, q, options, hold, gamma
+        self.max_steps = max_steps
+
+    def with_time(self, feat: np.ndarray, steps: int, override_run: int) -> np.ndarray:
+        if self.max_steps is None:
+            return feat
+        clock = np.array([1.0 - steps / self.max_steps, min(override_run, 20) / 20], np.float32)
+        return np.concatenate([feat, clock])
 
     def choose(self, feat: np.ndarray, epsilon: float, rng: np.random.Generator) -> int:
         if epsilon > 0 and rng.random() < epsilon:
@@ -118,16 +130,21 @@ class Gate:
         rng = rng or np.random.default_rng(0)
         obs, _ = env.reset(seed=seed)
         prior_action, feat = self.features(obs)
-        decisions = overrides = steps = 0
+        feat = self.with_time(feat, 0, 0)
+        decisions = overrides = steps = override_run = 0
         while True:
             option = self.choose(feat, epsilon, rng)
             obs, next_action, next_feat, ret, n, terminated, truncated, info = self.run_option(env, obs, prior_action,
                                                                                               option)
             decisions += 1
             overrides += option != 0
+            override_run = override_run + 1 if option != 0 else 0
             steps += n
+            if next_feat is not None:
+                next_feat = self.with_time(next_feat, steps, override_run)
             if record is not None:
-                record.append((feat, option, ret, n, terminated, next_feat if next_feat is not None else feat))
+                ends = terminated or (truncated and self.max_steps is not None)
+                record.append((feat, option, ret, n, ends, next_feat if next_feat is not None else feat))
             if terminated or truncated:
                 return {"seed": seed, "success": bool(info.get("is_success")), "collision": bool(info.get("collision")),
                         "timeout": bool(truncated and not terminated), "steps": steps, "decisions": decisions,
@@ -211,11 +228,13 @@ def train(a: argparse.Namespace) -> None:
     rng = np.random.default_rng(a.seed)
     torch.manual_seed(a.seed)
     features = PriorFeatures(load_prior(a.scenario))
-    q, target = GateQ(features.dim, len(a.options)), GateQ(features.dim, len(a.options))
+    max_steps = load_catalogue()[a.scenario].max_steps if a.time_aware else None
+    in_dim = features.dim + (2 if a.time_aware else 0)
+    q, target = GateQ(in_dim, len(a.options)), GateQ(in_dim, len(a.options))
     target.load_state_dict(q.state_dict())
     opt = torch.optim.Adam(q.parameters(), lr=a.lr)
-    gate = Gate(features, q, a.options, a.hold, a.gamma)
-    replay = NStepReplay(a.buffer, features.dim, a.gamma, a.n_step)
+    gate = Gate(features, q, a.options, a.hold, a.gamma, max_steps)
+    replay = NStepReplay(a.buffer, in_dim, a.gamma, a.n_step)
     evaluations = run / "evaluations.csv"
     with evaluations.open("w", newline="") as f:
         csv.writer(f).writerow(["sim_steps", "updates", "success", "collisions", "timeouts", "override_share"])
@@ -273,9 +292,11 @@ def evaluate(a: argparse.Namespace) -> None:
     ck = torch.load(path, weights_only=False)
     cfg = ck["config"]
     features = PriorFeatures(load_prior(cfg["scenario"]))
-    q = GateQ(features.dim, len(cfg["options"]))
+    time_aware = cfg.get("time_aware", False)
+    q = GateQ(features.dim + (2 if time_aware else 0), len(cfg["options"]))
     q.load_state_dict(ck["q"])
-    gate = Gate(features, q.eval(), cfg["options"], cfg["hold"], cfg["gamma"])
+    max_steps = load_catalogue()[cfg["scenario"]].max_steps if time_aware else None
+    gate = Gate(features, q.eval(), cfg["options"], cfg["hold"], cfg["gamma"], max_steps)
     rows: list[dict] = []
     res = validate(gate, cfg["scenario"], a.episodes, a.seed, a.split, rows)
     if a.out:
@@ -315,6 +336,8 @@ def main() -> None:
     t.add_argument("--updates-per-decision", type=float, default=2.0)
     t.add_argument("--select-every", type=int, default=10_000, help="simulation steps between validations")
     t.add_argument("--select-episodes", type=int, default=50)
+    t.add_argument("--time-aware", action="store_true",
+                   help="the gate also sees the share of the episode left and its run of overrides; a timeout is terminal")
     t.add_argument("--seed", type=int, default=0)
     t.set_defaults(func=train)
     e = sub.add_parser("evaluate", help="drive a run's best.pt greedily")

@@ -1,6 +1,7 @@
 """The option gate of experiments/scripts/gate_prior.py (recipe screening): n-step targets over
 options of different lengths, the untrained gate driving exactly like the prior, and an option that
-ends the episode in one of its sub-steps keeping that step's reward and ending there."""
+ends the episode in one of its sub-steps keeping that step's reward and ending there; the time-aware
+gate's clock and its terminal timeouts."""
 import importlib.util
 
 import numpy as np
@@ -51,8 +52,8 @@ class FakeFeatures:
 class FakeEnv:
     """Counts steps; the episode ends with the goal (+1) at step `goal_at`; records the actions it got."""
 
-    def __init__(self, goal_at: int) -> None:
-        self.goal_at, self.t, self.actions = goal_at, 0, []
+    def __init__(self, goal_at: int, truncate_at: int = 10_000) -> None:
+        self.goal_at, self.truncate_at, self.t, self.actions = goal_at, truncate_at, 0, []
 
     def reset(self, seed=None):
         self.t, self.actions = 0, []
@@ -62,7 +63,7 @@ class FakeEnv:
         self.actions.append(np.asarray(action).copy())
         self.t += 1
         done = self.t == self.goal_at
-        return self.t, float(done), done, False, {"is_success": done, "collision": False}
+        return self.t, float(done), done, self.t == self.truncate_at, {"is_success": done, "collision": False}
 
 
 def test_the_untrained_gate_follows_the_prior_at_every_step():
@@ -88,3 +89,22 @@ def test_an_option_that_reaches_the_goal_mid_hold_ends_there_with_its_reward():
     (_, option, reward, steps, terminated, _), = record
     assert option == 1 and steps == 3 and terminated
     assert reward == pytest.approx(0.9 ** 2)  # the goal's +1, discounted to the option's start
+
+
+def test_the_time_aware_gate_sees_its_clock_and_a_timeout_ends_its_targets():
+    q = gate_prior.GateQ(in_dim=6, n_options=2)
+    with torch.no_grad():
+        q.net[-1].bias.copy_(torch.tensor([0.0, 1.0]))  # always stop: the episode times out
+    gate = gate_prior.Gate(FakeFeatures(), q, ["follow", "stop"], hold=5, gamma=0.9, max_steps=12)
+    env = FakeEnv(goal_at=100, truncate_at=12)
+    record: list = []
+    result = gate.episode(env, seed=0, record=record)
+    assert result["timeout"] and not result["success"] and result["decisions"] == 3
+    clocks = [feat[-2:].tolist() for feat, *_ in record]
+    assert clocks == [pytest.approx([1.0, 0.0]), pytest.approx([1 - 5 / 12, 1 / 20]), pytest.approx([1 - 10 / 12, 2 / 20])]
+    assert [ends for *_, ends, _ in record] == [False, False, True]
+    untimed = gate_prior.Gate(FakeFeatures(), gate_prior.GateQ(in_dim=4, n_options=2), ["follow", "stop"], hold=5,
+                              gamma=0.9)
+    untimed_record: list = []
+    untimed.episode(FakeEnv(goal_at=100, truncate_at=12), seed=0, record=untimed_record)
+    assert untimed_record[-1][4] is False  # without the clock a timeout bootstraps

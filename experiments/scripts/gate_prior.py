@@ -20,7 +20,8 @@ buffer, so a killed run starts again rather than resuming).
 
 `evaluate` drives a run's best.pt greedily on a split (val or test) and prints one JSON line: success,
 collisions, timeouts, and the share of decisions that overrode the prior; with `--against-prior`, also
-the prior alone on the same episodes and the exact McNemar p-value of the pairing.
+the prior alone on the same episodes and the exact McNemar p-value of the pairing. `trace` prints a
+run's best.pt decision by decision (option, edge, position, speed) on chosen reset seeds.
 """
 from __future__ import annotations
 
@@ -125,8 +126,9 @@ class Gate:
         return obs, prior_action, feat, ret, self.hold, False, False, info
 
     def episode(self, env: DrivingEnv, seed: int, epsilon: float = 0.0, rng: np.random.Generator | None = None,
-                record: list | None = None) -> dict:
-        """One episode; with `record`, appends (feat, option, reward, steps, terminated, next_feat) per decision."""
+                record: list | None = None, on_decision=None) -> dict:
+        """One episode; with `record`, appends (feat, option, reward, steps, terminated, next_feat) per decision;
+        `on_decision(steps, option_name, env)` is called after each decision's option has run."""
         rng = rng or np.random.default_rng(0)
         obs, _ = env.reset(seed=seed)
         prior_action, feat = self.features(obs)
@@ -140,6 +142,8 @@ class Gate:
             overrides += option != 0
             override_run = override_run + 1 if option != 0 else 0
             steps += n
+            if on_decision is not None:
+                on_decision(steps, self.options[option], env)
             if next_feat is not None:
                 next_feat = self.with_time(next_feat, steps, override_run)
             if record is not None:
@@ -285,18 +289,38 @@ def train(a: argparse.Namespace) -> None:
                       "wall_s": round(time.time() - t0, 1), "best_val": best}), flush=True)
 
 
-def evaluate(a: argparse.Namespace) -> None:
-    path = Path(a.run) / "best.pt"
+def load_gate(run: str) -> tuple[Gate, dict]:
+    """A run folder's best.pt as a greedy gate, with the run's training config."""
+    path = Path(run) / "best.pt"
     if not path.is_file():
         raise UserInputError(f"{path}: no such file (a gate_prior.py run folder holds best.pt)")
     ck = torch.load(path, weights_only=False)
-    cfg = ck["config"]
+    cfg = {**ck["config"], "best_sim_steps": ck["sim_steps"]}
     features = PriorFeatures(load_prior(cfg["scenario"]))
     time_aware = cfg.get("time_aware", False)
     q = GateQ(features.dim + (2 if time_aware else 0), len(cfg["options"]))
     q.load_state_dict(ck["q"])
     max_steps = load_catalogue()[cfg["scenario"]].max_steps if time_aware else None
-    gate = Gate(features, q.eval(), cfg["options"], cfg["hold"], cfg["gamma"], max_steps)
+    return Gate(features, q.eval(), cfg["options"], cfg["hold"], cfg["gamma"], max_steps), cfg
+
+
+def trace(a: argparse.Namespace) -> None:
+    """One JSON line per decision: the option held, where the ego is and how fast, then the episode's end."""
+    gate, cfg = load_gate(a.run)
+    env = DrivingEnv(cfg["scenario"], split=a.split)
+
+    def show(steps: int, option: str, env: DrivingEnv) -> None:
+        (edge, lane), ego = env.ego_road, env.states.table[0]  # row 0: the ego
+        print(json.dumps({"step": steps, "option": option, "edge": edge, "lane": lane,
+                          "xy_m": [round(float(ego[0]), 1), round(float(ego[1]), 1)], "speed": round(float(ego[3]), 2)}))
+
+    for seed in a.seeds:
+        print(json.dumps({"seed": seed, **gate.episode(env, seed, on_decision=show)}))
+    env.close()
+
+
+def evaluate(a: argparse.Namespace) -> None:
+    gate, cfg = load_gate(a.run)
     rows: list[dict] = []
     res = validate(gate, cfg["scenario"], a.episodes, a.seed, a.split, rows)
     if a.out:
@@ -304,7 +328,7 @@ def evaluate(a: argparse.Namespace) -> None:
             w = csv.DictWriter(f, fieldnames=list(rows[0]))
             w.writeheader()
             w.writerows(rows)
-    out = {"run": a.run, "best_sim_steps": ck["sim_steps"], "split": a.split, "seed": a.seed, **res}
+    out = {"run": a.run, "best_sim_steps": cfg["best_sim_steps"], "split": a.split, "seed": a.seed, **res}
     if a.against_prior:  # the prior alone on the same episodes, from (or into) the evaluation store
         prior = evaluate_prior(CHECKPOINTS_DIR / cfg["scenario"] / "prior.pt", cfg["scenario"], a.episodes,
                                workers=1, progress=False, split=a.split, seed=a.seed)
@@ -349,6 +373,11 @@ def main() -> None:
     e.add_argument("--against-prior", action="store_true",
                    help="pair every episode with the prior alone on it (exact McNemar)")
     e.set_defaults(func=evaluate)
+    r = sub.add_parser("trace", help="print a run's best.pt decision by decision on chosen episodes")
+    r.add_argument("run")
+    r.add_argument("--split", choices=("val", "test"), default="val")
+    r.add_argument("--seeds", type=int, nargs="+", default=[0], help="reset seeds")
+    r.set_defaults(func=trace)
     a = p.parse_args()
     torch.set_num_threads(1)
     if a.command == "train":

@@ -108,3 +108,12 @@ def test_the_time_aware_gate_sees_its_clock_and_a_timeout_ends_its_targets():
     untimed_record: list = []
     untimed.episode(FakeEnv(goal_at=100, truncate_at=12), seed=0, record=untimed_record)
     assert untimed_record[-1][4] is False  # without the clock a timeout bootstraps
+
+
+def test_the_decision_hook_sees_every_decision_with_its_option_and_the_steps_so_far():
+    q = gate_prior.GateQ(in_dim=4, n_options=2)
+    gate = gate_prior.Gate(FakeFeatures(), q, ["follow", "stop"], hold=5, gamma=0.99)
+    seen: list = []
+    result = gate.episode(FakeEnv(goal_at=12), seed=0, on_decision=lambda steps, option, env: seen.append((steps, option)))
+    assert seen == [(5, "follow"), (10, "follow"), (12, "follow")]
+    assert len(seen) == result["decisions"]

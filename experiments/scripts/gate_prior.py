@@ -93,9 +93,9 @@ class Gate:
     Pardo et al. (2018, "Time limits in reinforcement learning") advise once time is in the state."""
 
     def __init__(self, features: PriorFeatures, q: GateQ, options: list[str], hold: int, gamma: float,
-                 max_steps: int | None = None) -> None:
+                 max_steps: int | None = None, override_cost: float = 0.0) -> None:
         self.features, self.q, self.options, self.hold, self.gamma = features, q, options, hold, gamma
-        self.max_steps = max_steps
+        self.max_steps, self.override_cost = max_steps, override_cost
 
     def with_time(self, feat: np.ndarray, steps: int, override_run: int) -> np.ndarray:
         if self.max_steps is None:
@@ -148,7 +148,8 @@ class Gate:
                 next_feat = self.with_time(next_feat, steps, override_run)
             if record is not None:
                 ends = terminated or (truncated and self.max_steps is not None)
-                record.append((feat, option, ret, n, ends, next_feat if next_feat is not None else feat))
+                reward = ret - (self.override_cost if option != 0 else 0.0)  # learning's reward, not the env's
+                record.append((feat, option, reward, n, ends, next_feat if next_feat is not None else feat))
             if terminated or truncated:
                 return {"seed": seed, "success": bool(info.get("is_success")), "collision": bool(info.get("collision")),
                         "timeout": bool(truncated and not terminated), "steps": steps, "decisions": decisions,
@@ -237,7 +238,7 @@ def train(a: argparse.Namespace) -> None:
     q, target = GateQ(in_dim, len(a.options)), GateQ(in_dim, len(a.options))
     target.load_state_dict(q.state_dict())
     opt = torch.optim.Adam(q.parameters(), lr=a.lr)
-    gate = Gate(features, q, a.options, a.hold, a.gamma, max_steps)
+    gate = Gate(features, q, a.options, a.hold, a.gamma, max_steps, a.override_cost)
     replay = NStepReplay(a.buffer, in_dim, a.gamma, a.n_step)
     evaluations = run / "evaluations.csv"
     with evaluations.open("w", newline="") as f:
@@ -362,6 +363,8 @@ def main() -> None:
     t.add_argument("--select-episodes", type=int, default=50)
     t.add_argument("--time-aware", action="store_true",
                    help="the gate also sees the share of the episode left and its run of overrides; a timeout is terminal")
+    t.add_argument("--override-cost", type=float, default=0.0,
+                   help="subtracted from the learned reward of every decision that overrides the prior")
     t.add_argument("--seed", type=int, default=0)
     t.set_defaults(func=train)
     e = sub.add_parser("evaluate", help="drive a run's best.pt greedily")
@@ -387,6 +390,8 @@ def main() -> None:
             raise UserInputError(f"scenario: unknown value {a.scenario!r}")
         if a.hold < 1 or a.n_step < 1 or a.steps < 1:
             raise UserInputError("--hold, --n-step and --steps: must be >= 1")
+        if a.override_cost < 0:
+            raise UserInputError("--override-cost: must be >= 0")
     a.func(a)
 
 

@@ -117,3 +117,19 @@ def test_the_decision_hook_sees_every_decision_with_its_option_and_the_steps_so_
     result = gate.episode(FakeEnv(goal_at=12), seed=0, on_decision=lambda steps, option, env: seen.append((steps, option)))
     assert seen == [(5, "follow"), (10, "follow"), (12, "follow")]
     assert len(seen) == result["decisions"]
+
+
+def test_the_override_cost_is_charged_to_overriding_decisions_only():
+    q = gate_prior.GateQ(in_dim=4, n_options=2)
+    with torch.no_grad():
+        q.net[-1].bias.copy_(torch.tensor([0.0, 1.0]))  # always stop
+    stopper = gate_prior.Gate(FakeFeatures(), q, ["follow", "stop"], hold=5, gamma=0.9, override_cost=0.25)
+    record: list = []
+    result = stopper.episode(FakeEnv(goal_at=7), seed=0, record=record)
+    assert result["success"]  # the cost changes what is learned, not what the env reports
+    assert [reward for _, _, reward, *_ in record] == pytest.approx([-0.25, 0.9 ** 1 - 0.25])
+    follower = gate_prior.Gate(FakeFeatures(), gate_prior.GateQ(in_dim=4, n_options=2), ["follow", "stop"], hold=5,
+                               gamma=0.9, override_cost=0.25)
+    record = []
+    follower.episode(FakeEnv(goal_at=7), seed=0, record=record)
+    assert [reward for _, _, reward, *_ in record] == pytest.approx([0.0, 0.9 ** 1])

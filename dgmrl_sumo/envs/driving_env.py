@@ -358,6 +358,12 @@ class DrivingEnv(gym.Env):
         """(edge id, lane index) of the ego at the last step; junction-internal edges start with ':'."""
         return self._road
 
+    def ego_summary(self) -> dict:
+        """Where the ego was at the last step, for traces: edge, lane, position (m, 0.1) and speed (m/s, 0.01)."""
+        (edge, lane), st = self._road, self._states  # row 0 of the states: the ego
+        return {"edge": edge, "lane": lane, "xy_m": [round(float(st.x[0]), 1), round(float(st.y[0]), 1)],
+                "speed": round(float(st.speed[0]), 2)}
+
 
 def _branch_state_file() -> str:
     """A per-process scratch file for expert_action's simulation state (in RAM where there is one)."""

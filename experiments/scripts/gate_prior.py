@@ -311,9 +311,7 @@ def trace(a: argparse.Namespace) -> None:
     env = DrivingEnv(cfg["scenario"], split=a.split)
 
     def show(steps: int, option: str, env: DrivingEnv) -> None:
-        (edge, lane), ego = env.ego_road, env.states.table[0]  # row 0: the ego
-        print(json.dumps({"step": steps, "option": option, "edge": edge, "lane": lane,
-                          "xy_m": [round(float(ego[0]), 1), round(float(ego[1]), 1)], "speed": round(float(ego[3]), 2)}))
+        print(json.dumps({"step": steps, "option": option, **env.ego_summary()}))
 
     for seed in a.seeds:
         print(json.dumps({"seed": seed, **gate.episode(env, seed, on_decision=show)}))

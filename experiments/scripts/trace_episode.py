@@ -58,10 +58,8 @@ def main() -> None:
             actions.append(action)
             obs, _, terminated, truncated, info = env.step(action)
             if step % a.every == 0:
-                (edge, lane), ego = env.ego_road, env.states.table[0]  # row 0: the ego
-                print(json.dumps({"seed": seed, "step": step, "edge": edge, "lane": lane,
-                                  "xy_m": [round(float(ego[0]), 1), round(float(ego[1]), 1)],
-                                  "speed": round(float(ego[3]), 2), "action": [round(float(x), 2) for x in action]}))
+                print(json.dumps({"seed": seed, "step": step, **env.ego_summary(),
+                                  "action": [round(float(x), 2) for x in action]}))
             step += 1
             if terminated or truncated:
                 break

@@ -194,6 +194,20 @@ def test_ego_hit_by_a_background_vehicle_counts_as_collision(tmp_path):
     assert ("bully", EGO_ID) in [(a, b) for a, b, _ in info["collisions"]]  # the ego is the victim
 
 
+def test_the_ego_summary_says_where_sumo_has_the_ego():
+    env = DrivingEnv("left_turn", density="low")
+    env.reset(seed=0)
+    for _ in range(20):
+        env.step(FULL)
+    summary, sim = env.ego_summary(), _session()
+    assert summary["edge"] == sim.traci.vehicle.getRoadID(EGO_ID)
+    assert summary["lane"] == sim.traci.vehicle.getLaneIndex(EGO_ID)
+    assert summary["speed"] == pytest.approx(sim.traci.vehicle.getSpeed(EGO_ID), abs=0.005)
+    assert summary["speed"] > 1.0  # 2 s at full throttle
+    assert summary["xy_m"] == [round(float(env.states.x[0]), 1), round(float(env.states.y[0]), 1)]
+    env.close()
+
+
 # ------------------------------------------------------------------------------------- goals
 
 @pytest.mark.parametrize("scenario", SHIPPED_SCENARIOS)

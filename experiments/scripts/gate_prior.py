@@ -388,8 +388,8 @@ def main() -> None:
             raise UserInputError(f"scenario: unknown value {a.scenario!r}")
         if a.hold < 1 or a.n_step < 1 or a.steps < 1:
             raise UserInputError("--hold, --n-step and --steps: must be >= 1")
-        if a.override_cost < 0:
-            raise UserInputError("--override-cost: must be >= 0")
+        if not 0 <= a.override_cost < float("inf"):  # NaN fails this too
+            raise UserInputError(f"--override-cost: must be a finite number >= 0, not {a.override_cost}")
     a.func(a)
 
 

@@ -21,7 +21,10 @@ buffer, so a killed run starts again rather than resuming).
 `evaluate` drives a run's best.pt greedily on a split (val or test) and prints one JSON line: success,
 collisions, timeouts, and the share of decisions that overrode the prior; with `--against-prior`, also
 the prior alone on the same episodes and the exact McNemar p-value of the pairing. `trace` prints a
-run's best.pt decision by decision (option, edge, position, speed) on chosen reset seeds.
+run's best.pt decision by decision (option, edge, position, speed) on chosen reset seeds. `q-spread`
+prints, per run, the gate's value of each option on the expert's stopped, braking and cruising demo
+states (data/<scenario>/demos_expert.npz, `make demos`): a gate that has learnt when to wait values
+`stop` above `follow` where the expert stops.
 """
 from __future__ import annotations
 
@@ -57,7 +60,8 @@ class PriorFeatures:
         self.dim = len(prior.members) * prior.members[0].encoder.out_dim + 2 * prior.act_dim
 
     @torch.no_grad()
-    def __call__(self, obs) -> tuple[np.ndarray, np.ndarray]:
+    def batch(self, obs) -> tuple[np.ndarray, np.ndarray]:
+        """(actions, features) of a batch of observations, or of one with a batch axis of 1."""
         t, _ = obs_to_tensors(obs, self.prior.obs_keys, self.prior.spec, self.prior.device)
         zs, means, stds = [], [], []
         for member in self.prior.members:
@@ -67,8 +71,11 @@ class PriorFeatures:
             means.append(mean)
             stds.append(std)
         mean, std = mixture_moments(torch.stack(means), torch.stack(stds))
-        action = mean.clamp(-1.0, 1.0)[0].numpy()
-        return action, torch.cat([*zs, mean, std], dim=-1)[0].numpy()
+        return mean.clamp(-1.0, 1.0).numpy(), torch.cat([*zs, mean, std], dim=-1).numpy()
+
+    def __call__(self, obs) -> tuple[np.ndarray, np.ndarray]:
+        action, feat = self.batch(obs)
+        return action[0], feat[0]
 
 
 class GateQ(nn.Module):
@@ -318,6 +325,44 @@ def trace(a: argparse.Namespace) -> None:
     env.close()
 
 
+def option_values(gate: Gate, obs) -> np.ndarray:
+    """The gate's Q of every option (columns, in the run's order) on a batch of observations."""
+    if gate.max_steps is not None:
+        raise UserInputError("q-spread: a time-aware gate's input holds the episode's clock, which demo states lack")
+    _, feat = gate.features.batch(obs)
+    with torch.no_grad():
+        return gate.q(torch.from_numpy(feat)).numpy()
+
+
+def q_spread(a: argparse.Namespace) -> None:
+    """Per run, on the expert's stopped, braking and cruising demo states: the mean Q of each option,
+    its mean advantage over `follow`, and how often each option is the greedy one."""
+    from imitation_gap import state_kinds  # experiments/scripts, beside this file
+
+    from dgmrl_sumo.buffers.demos import load_demos
+    from dgmrl_sumo.training.prior_pipeline import demos_path
+
+    data: dict[str, dict] = {}
+    for text in a.runs:
+        gate, cfg = load_gate(text)
+        scenario = cfg["scenario"]
+        if scenario not in data:
+            path = demos_path(scenario)
+            if not path.is_file():
+                raise UserInputError(f"{path}: no demonstrations (make demos SCEN={scenario})")
+            data[scenario] = load_demos(path)
+        row = {"run": text, "best_sim_steps": cfg["best_sim_steps"], "options": gate.options}
+        for kind, idx in state_kinds(data[scenario]).items():
+            if len(idx) == 0:
+                continue
+            q = option_values(gate, {k: data[scenario][k][idx] for k in gate.features.prior.obs_keys})
+            greedy = q.argmax(1)  # ties to follow, as the gate drives
+            row[kind] = {"states": len(idx), "q": q.mean(0).round(4).tolist(),
+                         "advantage_over_follow": (q - q[:, :1]).mean(0).round(4).tolist()[1:],
+                         "greedy_share": [round(float((greedy == i).mean()), 3) for i in range(len(gate.options))]}
+        print(json.dumps(row))
+
+
 def evaluate(a: argparse.Namespace) -> None:
     gate, cfg = load_gate(a.run)
     rows: list[dict] = []
@@ -379,6 +424,9 @@ def main() -> None:
     r.add_argument("--split", choices=("val", "test"), default="val")
     r.add_argument("--seeds", type=int, nargs="+", default=[0], help="reset seeds")
     r.set_defaults(func=trace)
+    s = sub.add_parser("q-spread", help="the gates' option values on the expert's stopped and cruising demo states")
+    s.add_argument("runs", nargs="+")
+    s.set_defaults(func=q_spread)
     a = p.parse_args()
     torch.set_num_threads(1)
     if a.command == "train":

@@ -133,3 +133,25 @@ def test_the_override_cost_is_charged_to_overriding_decisions_only():
     record = []
     follower.episode(FakeEnv(goal_at=7), seed=0, record=record)
     assert [reward for _, _, reward, *_ in record] == pytest.approx([0.0, 0.9 ** 1])
+
+
+class FakeBatchFeatures(FakeFeatures):
+    """Features of a batch of fake observations: each row holds its observation's value."""
+
+    def batch(self, obs):
+        values = np.asarray(obs["v"], np.float32)
+        return np.full((len(values), 2), 0.3, np.float32), np.repeat(values[:, None], 4, axis=1)
+
+
+def test_option_values_are_the_gates_q_of_each_option_per_state():
+    q = gate_prior.GateQ(in_dim=4, n_options=3)
+    with torch.no_grad():
+        q.net[-1].bias.copy_(torch.tensor([0.1, 0.5, -0.2]))
+    gate = gate_prior.Gate(FakeBatchFeatures(), q, ["follow", "stop", "go"], hold=5, gamma=0.9)
+    values = gate_prior.option_values(gate, {"v": [0.0, 1.0]})
+    assert values.shape == (2, 3)  # states x options, in the run's order
+    assert values == pytest.approx(np.array([[0.1, 0.5, -0.2]] * 2))
+    timed = gate_prior.Gate(FakeBatchFeatures(), gate_prior.GateQ(in_dim=6, n_options=2), ["follow", "stop"],
+                            hold=5, gamma=0.9, max_steps=100)
+    with pytest.raises(gate_prior.UserInputError, match="time-aware"):
+        gate_prior.option_values(timed, {"v": [0.0]})

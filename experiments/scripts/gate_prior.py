@@ -356,9 +356,10 @@ def q_spread(a: argparse.Namespace) -> None:
             if len(idx) == 0:
                 continue
             q = option_values(gate, {k: data[scenario][k][idx] for k in gate.features.prior.obs_keys})
+            q = q.astype(np.float64)
             greedy = q.argmax(1)  # ties to follow, as the gate drives
             row[kind] = {"states": len(idx), "q": q.mean(0).round(4).tolist(),
-                         "advantage_over_follow": (q - q[:, :1]).mean(0).round(4).tolist()[1:],
+                         "advantage_over_follow": (q[:, 1:] - q[:, :1]).mean(0).round(4).tolist(),
                          "greedy_share": [round(float((greedy == i).mean()), 3) for i in range(len(gate.options))]}
         print(json.dumps(row))
 

@@ -1,6 +1,7 @@
 """Learn when to override the expert prior: a Q-learned gate over lasting options (recipe screening, round 9)
 
     .venv/bin/python experiments/scripts/gate_prior.py train left_turn --name gate_k5 --options follow stop
+    .venv/bin/python experiments/scripts/gate_prior.py resume runs/screen/gate_k5     # after a kill or a restart
     .venv/bin/python experiments/scripts/gate_prior.py evaluate runs/screen/gate_k5 --split val --seed 50 --episodes 150
 
 Every `--hold` simulation steps of 0.1 s a gate picks one option and keeps it for that long:
@@ -15,8 +16,9 @@ untrained gate is the prior itself. best.pt is chosen during training by the suc
 gate on validation reset seeds 0..select-episodes-1 (every `--select-every` simulation steps and at
 the end; ties to the later), as `select.rule: validation` does; the untrained gate is the prior, whose
 score on those episodes is measured once at the start. The run folder holds config.json,
-evaluations.csv, progress.jsonl, best.pt and last.pt (the gate's weights and counters; no replay
-buffer, so a killed run starts again rather than resuming).
+evaluations.csv, progress.jsonl, best.pt and last.pt, written after every validation with all a run
+needs to go on (gate, target, optimiser, replay, counters, random state): `resume` continues a
+killed run from it exactly as if it had not stopped.
 
 `evaluate` drives a run's best.pt greedily on a split (val or test) and prints one JSON line: success,
 collisions, timeouts, and the share of decisions that overrode the prior; with `--against-prior`, also
@@ -39,10 +41,11 @@ import numpy as np
 import torch
 from torch import nn
 
-from dgmrl_sumo.agents.common import obs_to_tensors
+from dgmrl_sumo.agents.common import atomic_torch_save, obs_to_tensors
 from dgmrl_sumo.agents.distributions import mixture_moments
 from dgmrl_sumo.agents.prior import ExpertPrior
 from dgmrl_sumo.core.errors import UserInputError
+from dgmrl_sumo.core.files import atomic_write_text
 from dgmrl_sumo.core.paths import CHECKPOINTS_DIR, PROJECT_ROOT
 from dgmrl_sumo.envs.driving_env import DrivingEnv
 from dgmrl_sumo.evaluation.evaluate import evaluate_prior
@@ -189,6 +192,17 @@ class NStepReplay:
             self.head = (self.head + 1) % self.capacity
             self.size = min(self.size + 1, self.capacity)
 
+    def state_dict(self) -> dict:
+        n = self.size
+        return {"feat": self.feat[:n].copy(), "next_feat": self.next_feat[:n].copy(), "option": self.option[:n].copy(),
+                "ret": self.ret[:n].copy(), "discount": self.discount[:n].copy(), "size": n, "head": self.head}
+
+    def load_state_dict(self, state: dict) -> None:
+        n = state["size"]
+        for name in ("feat", "next_feat", "option", "ret", "discount"):
+            getattr(self, name)[:n] = state[name]
+        self.size, self.head = n, state["head"]
+
     def sample(self, batch: int, rng: np.random.Generator):
         idx = rng.integers(self.size, size=batch)
         return (torch.from_numpy(self.feat[idx]), torch.from_numpy(self.option[idx]), torch.from_numpy(self.ret[idx]),
@@ -233,68 +247,145 @@ def load_prior(scenario: str) -> ExpertPrior:
 def train(a: argparse.Namespace) -> None:
     run = PROJECT_ROOT / "runs" / "screen" / a.name
     if run.exists():
-        raise UserInputError(f"{run}: already exists (choose another --name)")
+        raise UserInputError(f"{run}: already exists (choose another --name, or continue it: gate_prior.py resume {run})")
     run.mkdir(parents=True)
     config = {k: v for k, v in vars(a).items() if k != "func"}
-    (run / "config.json").write_text(json.dumps(config, indent=2) + "\n")
-    rng = np.random.default_rng(a.seed)
-    torch.manual_seed(a.seed)
-    features = PriorFeatures(load_prior(a.scenario))
-    max_steps = load_catalogue()[a.scenario].max_steps if a.time_aware else None
-    in_dim = features.dim + (2 if a.time_aware else 0)
-    q, target = GateQ(in_dim, len(a.options)), GateQ(in_dim, len(a.options))
-    target.load_state_dict(q.state_dict())
-    opt = torch.optim.Adam(q.parameters(), lr=a.lr)
-    gate = Gate(features, q, a.options, a.hold, a.gamma, max_steps, a.override_cost)
-    replay = NStepReplay(a.buffer, in_dim, a.gamma, a.n_step)
-    evaluations = run / "evaluations.csv"
-    with evaluations.open("w", newline="") as f:
-        csv.writer(f).writerow(["sim_steps", "updates", "success", "collisions", "timeouts", "override_share"])
-    best = -1.0
+    atomic_write_text(run / "config.json", json.dumps(config, indent=2) + "\n")
+    training = GateTraining(run, config)
+    training.start_logs()
+    training.run()
 
-    def evaluate_and_keep(sim_steps: int, updates: int) -> None:
-        nonlocal best
-        res = validate(gate, a.scenario, a.select_episodes)
-        with evaluations.open("a", newline="") as f:
-            csv.writer(f).writerow([sim_steps, updates, res["success"], res["collisions"], res["timeouts"],
+
+def resume(a: argparse.Namespace) -> None:
+    """Continue a run from its last.pt, with the config it started with; the logs lose what came after."""
+    run = Path(a.run)
+    last, config_path = run / "last.pt", run / "config.json"
+    if not config_path.is_file():
+        raise UserInputError(f"{config_path}: no such file (a gate_prior.py run folder holds config.json)")
+    try:
+        config = json.loads(config_path.read_text())
+    except ValueError as exc:
+        raise UserInputError(f"{config_path}: not valid JSON ({exc})") from None
+    training = GateTraining(run, config)
+    if last.is_file():
+        state = torch.load(last, weights_only=False)
+        if "training" not in state:
+            raise UserInputError(f"{last}: holds no training state (written before gate runs could resume)")
+        if state["training"]["done"]:
+            raise UserInputError(f"{run}: already finished")
+        training.load(state)
+    else:  # stopped before its first checkpoint: nothing learnt yet, so start again in the folder
+        training.start_logs()
+    training.run()
+
+
+def keep_rows_up_to(path: Path, sim_steps: int, read_steps) -> None:
+    """Rewrite a log without the rows logged after `sim_steps` (those a resumed run does again)."""
+    lines = path.read_text().splitlines(keepends=True) if path.is_file() else []
+    atomic_write_text(path, "".join(line for line in lines if read_steps(line) <= sim_steps))
+
+
+EVALUATION_COLUMNS = ("sim_steps", "updates", "success", "collisions", "timeouts", "override_share")
+
+
+class GateTraining:
+    """One gate run in its folder: a checkpoint (last.pt) after every validation, holding the gate,
+    its target, the optimiser, the replay, the counters and the random state, so a resumed run goes
+    on exactly as an uninterrupted one (episode i always has reset seed seed * 100003 + i)."""
+
+    def __init__(self, run: Path, config: dict) -> None:
+        a = self.a = argparse.Namespace(**config)
+        self.run_dir, self.config = run, config
+        self.rng = np.random.default_rng(a.seed)
+        torch.manual_seed(a.seed)
+        self.features = PriorFeatures(load_prior(a.scenario))
+        max_steps = load_catalogue()[a.scenario].max_steps if a.time_aware else None
+        in_dim = self.features.dim + (2 if a.time_aware else 0)
+        self.q, self.target = GateQ(in_dim, len(a.options)), GateQ(in_dim, len(a.options))
+        self.target.load_state_dict(self.q.state_dict())
+        self.opt = torch.optim.Adam(self.q.parameters(), lr=a.lr)
+        self.gate = Gate(self.features, self.q, a.options, a.hold, a.gamma, max_steps, a.override_cost)
+        self.replay = NStepReplay(a.buffer, in_dim, a.gamma, a.n_step)
+        self.counters = {"sim_steps": 0, "updates": 0, "episode": 0, "next_eval": a.select_every, "best": -1.0,
+                         "wall_s": 0.0, "done": False, "validated": False}
+        self.recent: list[dict] = []
+
+    def start_logs(self) -> None:
+        atomic_write_text(self.run_dir / "evaluations.csv", ",".join(EVALUATION_COLUMNS) + "\n")
+        atomic_write_text(self.run_dir / "progress.jsonl", "")
+
+    def state_dict(self) -> dict:
+        return {"q": self.q.state_dict(), "sim_steps": self.counters["sim_steps"], "config": self.config,
+                "training": {**self.counters, "target": self.target.state_dict(), "opt": self.opt.state_dict(),
+                             "replay": self.replay.state_dict(), "recent": self.recent,
+                             "numpy_rng": self.rng.bit_generator.state, "torch_rng": torch.get_rng_state()}}
+
+    def load(self, state: dict) -> None:
+        t = state["training"]
+        self.q.load_state_dict(state["q"])
+        self.target.load_state_dict(t["target"])
+        self.opt.load_state_dict(t["opt"])
+        self.replay.load_state_dict(t["replay"])
+        self.recent = t["recent"]
+        self.rng.bit_generator.state = t["numpy_rng"]
+        torch.set_rng_state(t["torch_rng"])
+        self.counters = {k: t[k] for k in self.counters}
+        steps = self.counters["sim_steps"]
+        keep_rows_up_to(self.run_dir / "evaluations.csv", steps,
+                        lambda line: -1 if line.startswith("sim_steps") else int(line.split(",")[0]))
+        keep_rows_up_to(self.run_dir / "progress.jsonl", steps, lambda line: json.loads(line)["sim_steps"])
+
+    def validate_and_checkpoint(self) -> None:
+        c = self.counters
+        res = validate(self.gate, self.a.scenario, self.a.select_episodes)
+        with (self.run_dir / "evaluations.csv").open("a", newline="") as f:
+            csv.writer(f).writerow([c["sim_steps"], c["updates"], res["success"], res["collisions"], res["timeouts"],
                                     res["override_share"]])
-        if res["success"] >= best:
-            best = res["success"]
-            torch.save({"q": q.state_dict(), "sim_steps": sim_steps, "config": config}, run / "best.pt")
-        print(json.dumps({"validation": res, "sim_steps": sim_steps}), flush=True)
+        if res["success"] >= c["best"]:  # ties to the later
+            c["best"] = res["success"]
+            atomic_torch_save({"q": self.q.state_dict(), "sim_steps": c["sim_steps"], "config": self.config},
+                              self.run_dir / "best.pt")
+        print(json.dumps({"validation": res, "sim_steps": c["sim_steps"]}), flush=True)
+        c["validated"] = True
+        c["done"] = c["sim_steps"] + self.max_episode > self.a.steps
+        c["wall_s"] = round(time.time() - self.t0, 1)
+        atomic_torch_save(self.state_dict(), self.run_dir / "last.pt")
 
-    t0, sim_steps, updates, episode, next_eval = time.time(), 0, 0, 0, a.select_every
-    evaluate_and_keep(0, 0)
-    env = DrivingEnv(a.scenario, split="train")
-    log = (run / "progress.jsonl").open("a")
-    recent: list[dict] = []
-    max_episode = env.scenario.max_steps
-    while sim_steps + max_episode <= a.steps:  # an episode never runs past the budget
-        epsilon = a.warmup_epsilon if sim_steps < a.warmup else a.epsilon
-        record: list = []
-        res = gate.episode(env, a.seed * 100_003 + episode, epsilon, rng, record)
-        replay.add_episode(record)
-        episode += 1
-        sim_steps += res["steps"]
-        losses = []
-        if sim_steps >= a.warmup:
-            for _ in range(int(round(a.updates_per_decision * len(record)))):
-                losses.append(update(q, target, opt, replay.sample(a.batch, rng)))
-                updates += 1
-        recent = (recent + [res])[-20:]
-        log.write(json.dumps({"episode": episode, "sim_steps": sim_steps, "updates": updates, **res,
-                              "loss": round(float(np.mean(losses)), 5) if losses else None,
-                              "success_last20": round(float(np.mean([r["success"] for r in recent])), 3),
-                              "wall_s": round(time.time() - t0, 1)}) + "\n")
-        log.flush()
-        if sim_steps >= next_eval or sim_steps + max_episode > a.steps:
-            env.close()
-            evaluate_and_keep(sim_steps, updates)
-            torch.save({"q": q.state_dict(), "sim_steps": sim_steps, "config": config}, run / "last.pt")
-            env = DrivingEnv(a.scenario, split="train")
-            next_eval += a.select_every
-    print(json.dumps({"done": True, "sim_steps": sim_steps, "updates": updates, "episodes": episode,
-                      "wall_s": round(time.time() - t0, 1), "best_val": best}), flush=True)
+    def run(self) -> None:
+        a, c = self.a, self.counters
+        self.t0 = time.time() - c["wall_s"]
+        self.max_episode = load_catalogue()[a.scenario].max_steps
+        if not c["validated"]:  # the untrained gate, the prior itself, is a candidate too
+            self.validate_and_checkpoint()
+        env = DrivingEnv(a.scenario, split="train")
+        log = (self.run_dir / "progress.jsonl").open("a")
+        while not c["done"]:  # an episode never runs past the budget
+            epsilon = a.warmup_epsilon if c["sim_steps"] < a.warmup else a.epsilon
+            record: list = []
+            res = self.gate.episode(env, a.seed * 100_003 + c["episode"], epsilon, self.rng, record)
+            self.replay.add_episode(record)
+            c["episode"] += 1
+            c["sim_steps"] += res["steps"]
+            losses = []
+            if c["sim_steps"] >= a.warmup:
+                for _ in range(int(round(a.updates_per_decision * len(record)))):
+                    losses.append(update(self.q, self.target, self.opt, self.replay.sample(a.batch, self.rng)))
+                    c["updates"] += 1
+            self.recent = (self.recent + [res])[-20:]
+            log.write(json.dumps({"episode": c["episode"], "sim_steps": c["sim_steps"], "updates": c["updates"], **res,
+                                  "loss": round(float(np.mean(losses)), 5) if losses else None,
+                                  "success_last20": round(float(np.mean([r["success"] for r in self.recent])), 3),
+                                  "wall_s": round(time.time() - self.t0, 1)}) + "\n")
+            log.flush()
+            if c["sim_steps"] >= c["next_eval"] or c["sim_steps"] + self.max_episode > a.steps:
+                env.close()
+                c["next_eval"] += a.select_every  # before the checkpoint, which must hold it
+                self.validate_and_checkpoint()
+                env = DrivingEnv(a.scenario, split="train")
+        env.close()
+        log.close()
+        print(json.dumps({"done": True, "sim_steps": c["sim_steps"], "updates": c["updates"], "episodes": c["episode"],
+                          "wall_s": round(time.time() - self.t0, 1), "best_val": c["best"]}), flush=True)
 
 
 def load_gate(run: str) -> tuple[Gate, dict]:
@@ -385,7 +476,7 @@ def evaluate(a: argparse.Namespace) -> None:
     print(json.dumps(out))
 
 
-def main() -> None:
+def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="command", required=True)
     t = sub.add_parser("train", help="train a gate (runs/screen/NAME)")
@@ -411,6 +502,9 @@ def main() -> None:
                    help="subtracted from the learned reward of every decision that overrides the prior")
     t.add_argument("--seed", type=int, default=0)
     t.set_defaults(func=train)
+    c = sub.add_parser("resume", help="continue a killed run from its last.pt, with the config it started with")
+    c.add_argument("run")
+    c.set_defaults(func=resume)
     e = sub.add_parser("evaluate", help="drive a run's best.pt greedily")
     e.add_argument("run")
     e.add_argument("--split", choices=("val", "test"), default="val")
@@ -428,7 +522,11 @@ def main() -> None:
     s = sub.add_parser("q-spread", help="the gates' option values on the expert's stopped and cruising demo states")
     s.add_argument("runs", nargs="+")
     s.set_defaults(func=q_spread)
-    a = p.parse_args()
+    return p
+
+
+def main() -> None:
+    a = build_parser().parse_args()
     torch.set_num_threads(1)
     if a.command == "train":
         if a.options[0] != "follow" or len(set(a.options)) != len(a.options):

@@ -1,8 +1,11 @@
 """The option gate of experiments/scripts/gate_prior.py (recipe screening): n-step targets over
 options of different lengths, the untrained gate driving exactly like the prior, and an option that
 ends the episode in one of its sub-steps keeping that step's reward and ending there; the time-aware
-gate's clock and its terminal timeouts."""
+gate's clock and its terminal timeouts; a killed training run resuming exactly."""
+import argparse
 import importlib.util
+import json
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -155,3 +158,117 @@ def test_option_values_are_the_gates_q_of_each_option_per_state():
                             hold=5, gamma=0.9, max_steps=100)
     with pytest.raises(gate_prior.UserInputError, match="time-aware"):
         gate_prior.option_values(timed, {"v": [0.0]})
+
+
+class RoadEnv:
+    """A fake road for whole training runs: speed accumulates distance, the goal is 10 away, going
+    flat out for 6 steps crashes on every third seed, 30 steps time out. `crash_at_reset` raises
+    KeyboardInterrupt on that reset (counted over every RoadEnv), as a kill would stop the run."""
+
+    scenario = SimpleNamespace(max_steps=30)
+    resets = 0
+    crash_at_reset: int | None = None
+
+    def __init__(self, scenario, split="train") -> None:
+        self.split = split
+
+    def reset(self, seed=None):
+        RoadEnv.resets += 1
+        if RoadEnv.resets == RoadEnv.crash_at_reset:
+            raise KeyboardInterrupt
+        self.seed, self.t, self.distance, self.flat_out = seed, 0, 0.0, 0
+        return (0, seed % 3), {}
+
+    def step(self, action):
+        speed = (float(action[0]) + 1.0) / 2.0
+        self.t += 1
+        self.distance += speed
+        self.flat_out = self.flat_out + 1 if speed > 0.9 else 0
+        crash = self.seed % 3 == 0 and self.flat_out >= 6
+        goal = self.distance >= 10.0 and not crash
+        info = {"is_success": goal, "collision": crash}
+        return (self.t, self.seed % 3), float(goal) - float(crash), goal or crash, self.t >= 30, info
+
+    def close(self) -> None:
+        pass
+
+
+class RoadFeatures:
+    dim = 4
+
+    def __init__(self, prior=None) -> None:
+        pass
+
+    def __call__(self, obs):
+        t, kind = obs
+        return np.array([0.3, 0.0], np.float32), np.array([t / 30, kind, 1 - t / 30, 0.5], np.float32)
+
+
+@pytest.fixture
+def road(monkeypatch, tmp_path):
+    """gate_prior's training on RoadEnv, its run folders under tmp_path/<root>/runs/screen."""
+    monkeypatch.setattr(gate_prior, "DrivingEnv", RoadEnv)
+    monkeypatch.setattr(gate_prior, "PriorFeatures", RoadFeatures)
+    monkeypatch.setattr(gate_prior, "load_prior", lambda scenario: None)
+    monkeypatch.setattr(gate_prior, "load_catalogue", lambda: {"road": RoadEnv.scenario})
+    monkeypatch.setattr(RoadEnv, "resets", 0)
+    monkeypatch.setattr(RoadEnv, "crash_at_reset", None)
+
+    def start(root: str):
+        monkeypatch.setattr(gate_prior, "PROJECT_ROOT", tmp_path / root)
+        args = gate_prior.build_parser().parse_args(
+            ["train", "road", "--name", "g", "--options", "follow", "stop", "go", "--steps", "400", "--warmup", "60",
+             "--select-every", "120", "--select-episodes", "2", "--batch", "8", "--buffer", "30", "--n-step", "2",
+             "--updates-per-decision", "1", "--override-cost", "0.01"])
+        args.func(args)
+        return tmp_path / root / "runs" / "screen" / "g"
+
+    return start
+
+
+def run_record(run):
+    """What a run leaves: its logs (without wall times) and the weights and steps of best.pt and last.pt."""
+    progress = [{k: v for k, v in json.loads(line).items() if k != "wall_s"}
+                for line in (run / "progress.jsonl").read_text().splitlines()]
+    best, last = (torch.load(run / name, weights_only=False) for name in ("best.pt", "last.pt"))
+    return {"evaluations": (run / "evaluations.csv").read_text(), "progress": progress,
+            "best_steps": best["sim_steps"], "best_q": [t.tolist() for t in best["q"].values()],
+            "last_q": [t.tolist() for t in last["q"].values()], "updates": last["training"]["updates"]}
+
+
+def test_a_killed_gate_run_resumes_exactly_as_if_it_had_not_stopped(road):
+    whole = run_record(road("whole"))
+    assert whole["updates"] > 0 and len(whole["evaluations"].splitlines()) == 1 + 4  # header; step 0, two in between, the end
+    resets_per_run = RoadEnv.resets
+    RoadEnv.resets, RoadEnv.crash_at_reset = 0, resets_per_run * 2 // 3  # between two checkpoints
+    with pytest.raises(KeyboardInterrupt):
+        road("killed")
+    run = gate_prior.PROJECT_ROOT / "runs" / "screen" / "g"
+    checkpoint_steps = torch.load(run / "last.pt", weights_only=False)["sim_steps"]
+    logged = [json.loads(line)["sim_steps"] for line in (run / "progress.jsonl").read_text().splitlines()]
+    assert 0 < checkpoint_steps < max(logged)  # the kill fell after the checkpoint: these rows are done again
+    RoadEnv.crash_at_reset = None
+    gate_prior.resume(argparse.Namespace(run=str(run)))
+    assert run_record(run) == whole
+    with pytest.raises(gate_prior.UserInputError, match="already finished"):
+        gate_prior.resume(argparse.Namespace(run=str(run)))
+
+
+def test_a_gate_run_killed_before_its_first_checkpoint_starts_again_in_its_folder(road):
+    whole = run_record(road("whole"))
+    RoadEnv.resets, RoadEnv.crash_at_reset = 0, 2  # during the first validation
+    with pytest.raises(KeyboardInterrupt):
+        road("killed")
+    run = gate_prior.PROJECT_ROOT / "runs" / "screen" / "g"
+    assert not (run / "last.pt").exists()
+    RoadEnv.crash_at_reset = None
+    gate_prior.resume(argparse.Namespace(run=str(run)))
+    assert run_record(run) == whole
+
+
+def test_training_into_an_existing_run_is_refused_and_resume_names_what_is_missing(road, tmp_path):
+    road("whole")
+    with pytest.raises(gate_prior.UserInputError, match="already exists.*resume"):
+        road("whole")
+    with pytest.raises(gate_prior.UserInputError, match="config.json: no such file"):
+        gate_prior.resume(argparse.Namespace(run=str(tmp_path / "nowhere")))

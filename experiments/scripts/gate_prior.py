@@ -12,7 +12,9 @@ rounds before found a one-step critic cannot value, while the prior keeps its 0.
 The gate is a double DQN on frozen features of the prior (each member's encoder output and the
 mixture's mean and std): n-step targets over options, gamma per simulation step (gamma^hold per
 option), epsilon-greedy exploration. Its last layer starts at zero and ties go to `follow`, so the
-untrained gate is the prior itself. best.pt is chosen during training by the success of the greedy
+untrained gate is the prior itself. With `--heads K` K such gates learn side by side from the same
+replay (each on batches of its own) and the prior is overridden only where all K choose the same
+override. best.pt is chosen during training by the success of the greedy
 gate on validation reset seeds 0..select-episodes-1 (every `--select-every` simulation steps and at
 the end; ties to the later), as `select.rule: validation` does; the untrained gate is the prior, whose
 score on those episodes is measured once at the start. The run folder holds config.json,
@@ -93,6 +95,40 @@ class GateQ(nn.Module):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return self.net(x)
+
+    def members(self) -> list[GateQ]:
+        return [self]
+
+    def values(self, x: torch.Tensor) -> torch.Tensor:
+        """Q of every option."""
+        return self.net(x)
+
+
+class UnanimousGateQ(nn.Module):
+    """`heads` gates learnt side by side from the same replay, each on batches of its own. The
+    ensemble overrides the prior only where every member's greedy option is the same override:
+    its forward gives a one-hot score of that option, and of `follow` wherever they disagree."""
+
+    def __init__(self, in_dim: int, n_options: int, heads: int) -> None:
+        super().__init__()
+        self.heads = nn.ModuleList(GateQ(in_dim, n_options) for _ in range(heads))
+        self.n_options = n_options
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        greedy = torch.stack([head(x).argmax(-1) for head in self.heads])  # heads x batch; ties to follow
+        agreed = torch.where((greedy == greedy[0]).all(0), greedy[0], torch.zeros_like(greedy[0]))
+        return nn.functional.one_hot(agreed, self.n_options).float()
+
+    def members(self) -> list[GateQ]:
+        return list(self.heads)
+
+    def values(self, x: torch.Tensor) -> torch.Tensor:
+        """The members' mean Q of every option."""
+        return torch.stack([head(x) for head in self.heads]).mean(0)
+
+
+def make_gate_q(in_dim: int, n_options: int, heads: int = 1) -> GateQ | UnanimousGateQ:
+    return GateQ(in_dim, n_options) if heads == 1 else UnanimousGateQ(in_dim, n_options, heads)
 
 
 class Gate:
@@ -209,19 +245,26 @@ class NStepReplay:
                 torch.from_numpy(self.discount[idx]), torch.from_numpy(self.next_feat[idx]))
 
 
-def update(q: GateQ, target: GateQ, opt: torch.optim.Optimizer, batch) -> float:
+def td_loss(q: GateQ, target: GateQ, batch) -> torch.Tensor:
     feat, option, ret, discount, next_feat = batch
     with torch.no_grad():
         best = q(next_feat).argmax(-1, keepdim=True)  # double DQN: the online net picks, the target values
         y = ret + discount * target(next_feat).gather(-1, best).squeeze(-1)
-    loss = nn.functional.smooth_l1_loss(q(feat).gather(-1, option[:, None]).squeeze(-1), y)
+    return nn.functional.smooth_l1_loss(q(feat).gather(-1, option[:, None]).squeeze(-1), y)
+
+
+def update(q: GateQ | UnanimousGateQ, target: GateQ | UnanimousGateQ, opt: torch.optim.Optimizer,
+           batches: list) -> float:
+    """One step for every member, each on its own batch; the members' mean loss."""
+    losses = [td_loss(m, t, b) for m, t, b in zip(q.members(), target.members(), batches, strict=True)]
+    loss = sum(losses)
     opt.zero_grad()
     loss.backward()
     opt.step()
     with torch.no_grad():
         for p, tp in zip(q.parameters(), target.parameters()):
             tp.lerp_(p, 0.005)
-    return loss.item()
+    return loss.item() / len(losses)
 
 
 def validate(gate: Gate, scenario: str, episodes: int, seed: int = 0, split: str = "val",
@@ -301,7 +344,8 @@ class GateTraining:
         self.features = PriorFeatures(load_prior(a.scenario))
         max_steps = load_catalogue()[a.scenario].max_steps if a.time_aware else None
         in_dim = self.features.dim + (2 if a.time_aware else 0)
-        self.q, self.target = GateQ(in_dim, len(a.options)), GateQ(in_dim, len(a.options))
+        heads = getattr(a, "heads", 1)
+        self.q, self.target = (make_gate_q(in_dim, len(a.options), heads) for _ in range(2))
         self.target.load_state_dict(self.q.state_dict())
         self.opt = torch.optim.Adam(self.q.parameters(), lr=a.lr)
         self.gate = Gate(self.features, self.q, a.options, a.hold, a.gamma, max_steps, a.override_cost)
@@ -369,7 +413,8 @@ class GateTraining:
             losses = []
             if c["sim_steps"] >= a.warmup:
                 for _ in range(int(round(a.updates_per_decision * len(record)))):
-                    losses.append(update(self.q, self.target, self.opt, self.replay.sample(a.batch, self.rng)))
+                    batches = [self.replay.sample(a.batch, self.rng) for _ in self.q.members()]
+                    losses.append(update(self.q, self.target, self.opt, batches))
                     c["updates"] += 1
             self.recent = (self.recent + [res])[-20:]
             log.write(json.dumps({"episode": c["episode"], "sim_steps": c["sim_steps"], "updates": c["updates"], **res,
@@ -397,7 +442,7 @@ def load_gate(run: str) -> tuple[Gate, dict]:
     cfg = {**ck["config"], "best_sim_steps": ck["sim_steps"]}
     features = PriorFeatures(load_prior(cfg["scenario"]))
     time_aware = cfg.get("time_aware", False)
-    q = GateQ(features.dim + (2 if time_aware else 0), len(cfg["options"]))
+    q = make_gate_q(features.dim + (2 if time_aware else 0), len(cfg["options"]), cfg.get("heads", 1))
     q.load_state_dict(ck["q"])
     max_steps = load_catalogue()[cfg["scenario"]].max_steps if time_aware else None
     return Gate(features, q.eval(), cfg["options"], cfg["hold"], cfg["gamma"], max_steps), cfg
@@ -422,7 +467,7 @@ def option_values(gate: Gate, obs) -> np.ndarray:
         raise UserInputError("q-spread: a time-aware gate's input holds the episode's clock, which demo states lack")
     _, feat = gate.features.batch(obs)
     with torch.no_grad():
-        return gate.q(torch.from_numpy(feat)).numpy()
+        return gate.q.values(torch.from_numpy(feat)).numpy()
 
 
 def q_spread(a: argparse.Namespace) -> None:
@@ -500,6 +545,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="the gate also sees the share of the episode left and its run of overrides; a timeout is terminal")
     t.add_argument("--override-cost", type=float, default=0.0,
                    help="subtracted from the learned reward of every decision that overrides the prior")
+    t.add_argument("--heads", type=int, default=1,
+                   help="gates learnt side by side; with more than one the prior is overridden only where all agree")
     t.add_argument("--seed", type=int, default=0)
     t.set_defaults(func=train)
     c = sub.add_parser("resume", help="continue a killed run from its last.pt, with the config it started with")
@@ -533,8 +580,8 @@ def main() -> None:
             raise UserInputError("--options: must start with follow and name each option once")
         if a.scenario not in load_catalogue():
             raise UserInputError(f"scenario: unknown value {a.scenario!r}")
-        if a.hold < 1 or a.n_step < 1 or a.steps < 1:
-            raise UserInputError("--hold, --n-step and --steps: must be >= 1")
+        if a.hold < 1 or a.n_step < 1 or a.steps < 1 or a.heads < 1:
+            raise UserInputError("--hold, --n-step, --steps and --heads: must be >= 1")
         if not 0 <= a.override_cost < float("inf"):  # NaN fails this too
             raise UserInputError(f"--override-cost: must be a finite number >= 0, not {a.override_cost}")
     a.func(a)

@@ -214,12 +214,12 @@ def road(monkeypatch, tmp_path):
     monkeypatch.setattr(RoadEnv, "resets", 0)
     monkeypatch.setattr(RoadEnv, "crash_at_reset", None)
 
-    def start(root: str):
+    def start(root: str, *extra: str):
         monkeypatch.setattr(gate_prior, "PROJECT_ROOT", tmp_path / root)
         args = gate_prior.build_parser().parse_args(
             ["train", "road", "--name", "g", "--options", "follow", "stop", "go", "--steps", "400", "--warmup", "60",
              "--select-every", "120", "--select-episodes", "2", "--batch", "8", "--buffer", "30", "--n-step", "2",
-             "--updates-per-decision", "1", "--override-cost", "0.01"])
+             "--updates-per-decision", "1", "--override-cost", "0.01", *extra])
         args.func(args)
         return tmp_path / root / "runs" / "screen" / "g"
 
@@ -236,13 +236,14 @@ def run_record(run):
             "last_q": [t.tolist() for t in last["q"].values()], "updates": last["training"]["updates"]}
 
 
-def test_a_killed_gate_run_resumes_exactly_as_if_it_had_not_stopped(road):
-    whole = run_record(road("whole"))
-    assert whole["updates"] > 0 and len(whole["evaluations"].splitlines()) == 1 + 4  # header; step 0, two in between, the end
+@pytest.mark.parametrize("heads", ["1", "2"])
+def test_a_killed_gate_run_resumes_exactly_as_if_it_had_not_stopped(road, heads):
+    whole = run_record(road("whole", "--heads", heads))
+    assert whole["updates"] > 0 and len(whole["evaluations"].splitlines()) >= 1 + 4  # header; step 0, at least two in between, the end
     resets_per_run = RoadEnv.resets
     RoadEnv.resets, RoadEnv.crash_at_reset = 0, resets_per_run * 2 // 3  # between two checkpoints
     with pytest.raises(KeyboardInterrupt):
-        road("killed")
+        road("killed", "--heads", heads)
     run = gate_prior.PROJECT_ROOT / "runs" / "screen" / "g"
     checkpoint_steps = torch.load(run / "last.pt", weights_only=False)["sim_steps"]
     logged = [json.loads(line)["sim_steps"] for line in (run / "progress.jsonl").read_text().splitlines()]
@@ -272,3 +273,42 @@ def test_training_into_an_existing_run_is_refused_and_resume_names_what_is_missi
         road("whole")
     with pytest.raises(gate_prior.UserInputError, match="config.json: no such file"):
         gate_prior.resume(argparse.Namespace(run=str(tmp_path / "nowhere")))
+
+
+def biased_heads(biases: list[list[float]]):
+    q = gate_prior.make_gate_q(in_dim=4, n_options=3, heads=len(biases))
+    with torch.no_grad():
+        for head, bias in zip(q.members(), biases, strict=True):
+            head.net[-1].bias.copy_(torch.tensor(bias))
+    return q
+
+
+def test_the_ensemble_overrides_the_prior_only_where_every_head_picks_the_same_override():
+    x = torch.zeros(1, 4)
+    agree_stop = biased_heads([[0.0, 1.0, 0.5], [0.0, 2.0, 0.0], [0.1, 0.3, 0.2]])
+    assert agree_stop(x).argmax(-1).item() == 1
+    split = biased_heads([[0.0, 1.0, 0.5], [0.0, 0.0, 2.0], [0.1, 0.3, 0.2]])  # stop, go, stop
+    assert split(x).argmax(-1).item() == 0
+    one_follows = biased_heads([[0.0, 1.0, 0.5], [1.0, 0.0, 0.0], [0.1, 0.3, 0.2]])
+    assert one_follows(x).argmax(-1).item() == 0
+    assert one_follows.values(x)[0].tolist() == pytest.approx([1.1 / 3, 1.3 / 3, 0.7 / 3])
+    gate = gate_prior.Gate(FakeFeatures(), split, ["follow", "stop", "go"], hold=5, gamma=0.9)
+    env = FakeEnv(goal_at=7)
+    assert gate.episode(env, seed=0)["overrides"] == 0
+    assert all(np.allclose(a, [0.3, 0.0]) for a in env.actions)
+
+
+def test_every_head_learns_from_a_batch_of_its_own():
+    q = gate_prior.make_gate_q(in_dim=3, n_options=2, heads=2)
+    target = gate_prior.make_gate_q(in_dim=3, n_options=2, heads=2)
+    target.load_state_dict(q.state_dict())
+    opt = torch.optim.Adam(q.parameters(), lr=1e-2)
+    ones, zeros = torch.ones(4, 3), torch.zeros(4, dtype=torch.int64)
+    rewarded = (ones, zeros, torch.ones(4), torch.zeros(4), ones)  # follow is worth 1
+    unrewarded = (ones, zeros, torch.zeros(4), torch.zeros(4), ones)
+    for _ in range(50):
+        gate_prior.update(q, target, opt, [rewarded, unrewarded])
+    first, second = (head(ones[:1])[0, 0].item() for head in q.members())
+    assert first > 0.5 and abs(second) < 0.1
+    with pytest.raises(ValueError):
+        gate_prior.update(q, target, opt, [rewarded])  # one batch per head

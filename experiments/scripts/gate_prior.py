@@ -43,7 +43,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from dgmrl_sumo.agents.common import atomic_torch_save, obs_to_tensors
+from dgmrl_sumo.agents.common import atomic_torch_save, load_checkpoint, obs_to_tensors, polyak_update
 from dgmrl_sumo.agents.distributions import mixture_moments
 from dgmrl_sumo.agents.prior import ExpertPrior
 from dgmrl_sumo.core.errors import UserInputError
@@ -101,7 +101,7 @@ class GateQ(nn.Module):
 
     def values(self, x: torch.Tensor) -> torch.Tensor:
         """Q of every option."""
-        return self.net(x)
+        return self(x)
 
 
 class UnanimousGateQ(nn.Module):
@@ -261,9 +261,7 @@ def update(q: GateQ | UnanimousGateQ, target: GateQ | UnanimousGateQ, opt: torch
     opt.zero_grad()
     loss.backward()
     opt.step()
-    with torch.no_grad():
-        for p, tp in zip(q.parameters(), target.parameters()):
-            tp.lerp_(p, 0.005)
+    polyak_update(q, target, 0.005)
     return loss.item() / len(losses)
 
 
@@ -309,9 +307,15 @@ def resume(a: argparse.Namespace) -> None:
         config = json.loads(config_path.read_text())
     except ValueError as exc:
         raise UserInputError(f"{config_path}: not valid JSON ({exc})") from None
+    if not isinstance(config, dict):
+        raise UserInputError(f"{config_path}: not a JSON object (not written by this gate_prior.py train)")
+    needed = vars(build_parser().parse_args(["train", "scenario", "--name", "name"])).keys() - {"func"}
+    missing = sorted(needed - config.keys())
+    if missing:
+        raise UserInputError(f"{config_path}: lacks {', '.join(missing)} (not written by this gate_prior.py train)")
     training = GateTraining(run, config)
     if last.is_file():
-        state = torch.load(last, weights_only=False)
+        state = load_checkpoint(last)
         if "training" not in state:
             raise UserInputError(f"{last}: holds no training state (written before gate runs could resume)")
         if state["training"]["done"]:
@@ -342,10 +346,10 @@ class GateTraining:
         self.rng = np.random.default_rng(a.seed)
         torch.manual_seed(a.seed)
         self.features = PriorFeatures(load_prior(a.scenario))
-        max_steps = load_catalogue()[a.scenario].max_steps if a.time_aware else None
+        self.max_episode = load_catalogue()[a.scenario].max_steps
+        max_steps = self.max_episode if a.time_aware else None
         in_dim = self.features.dim + (2 if a.time_aware else 0)
-        heads = getattr(a, "heads", 1)
-        self.q, self.target = (make_gate_q(in_dim, len(a.options), heads) for _ in range(2))
+        self.q, self.target = (make_gate_q(in_dim, len(a.options), a.heads) for _ in range(2))
         self.target.load_state_dict(self.q.state_dict())
         self.opt = torch.optim.Adam(self.q.parameters(), lr=a.lr)
         self.gate = Gate(self.features, self.q, a.options, a.hold, a.gamma, max_steps, a.override_cost)
@@ -398,7 +402,6 @@ class GateTraining:
     def run(self) -> None:
         a, c = self.a, self.counters
         self.t0 = time.time() - c["wall_s"]
-        self.max_episode = load_catalogue()[a.scenario].max_steps
         if not c["validated"]:  # the untrained gate, the prior itself, is a candidate too
             self.validate_and_checkpoint()
         env = DrivingEnv(a.scenario, split="train")
@@ -438,7 +441,7 @@ def load_gate(run: str) -> tuple[Gate, dict]:
     path = Path(run) / "best.pt"
     if not path.is_file():
         raise UserInputError(f"{path}: no such file (a gate_prior.py run folder holds best.pt)")
-    ck = torch.load(path, weights_only=False)
+    ck = load_checkpoint(path)
     cfg = {**ck["config"], "best_sim_steps": ck["sim_steps"]}
     features = PriorFeatures(load_prior(cfg["scenario"]))
     time_aware = cfg.get("time_aware", False)

@@ -312,3 +312,19 @@ def test_every_head_learns_from_a_batch_of_its_own():
     assert first > 0.5 and abs(second) < 0.1
     with pytest.raises(ValueError):
         gate_prior.update(q, target, opt, [rewarded])  # one batch per head
+
+
+def test_resuming_from_a_damaged_last_pt_is_refused_by_name(road):
+    run = road("whole")
+    (run / "last.pt").write_bytes((run / "last.pt").read_bytes()[:100])
+    with pytest.raises(gate_prior.UserInputError, match="last.pt: cannot be read as a checkpoint"):
+        gate_prior.resume(argparse.Namespace(run=str(run)))
+
+
+def test_resuming_with_a_config_that_lacks_settings_names_them(road):
+    run = road("whole")
+    config = json.loads((run / "config.json").read_text())
+    del config["heads"], config["gamma"]
+    (run / "config.json").write_text(json.dumps(config))
+    with pytest.raises(gate_prior.UserInputError, match="config.json: lacks gamma, heads"):
+        gate_prior.resume(argparse.Namespace(run=str(run)))

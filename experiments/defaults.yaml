@@ -69,6 +69,7 @@ prior:                    # the expert prior: one per scenario, shared by every 
   demo_episodes: 40       # successful expert episodes on training traffic (exactly this many)
   pushed_episodes: 40     # DART: expert episodes pushed off its speed now and then (recovery states)
   push_sigma: 2.0         # m/s, std of a push's speed offset (a push lasts 1 s, one per ~3 s)
+  stopped_episodes: 0     # expert episodes pushed to a standstill now and then (setting off again)
   dagger_rounds: 0        # DAgger: the prior drives, SUMO's driver labels what it visits, refit (off: see docs/notebook/2026-12-15-expert-prior.md)
   dagger_episodes: 20     # episodes the prior drives per round (they measure it, and choose the best round)
   hidden: [256, 256]

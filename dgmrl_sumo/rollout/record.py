@@ -1,6 +1,7 @@
 """Recording demonstrations (the file format is `dgmrl_sumo.buffers.demos`): successful expert
 episodes (`record_demos`), episodes of any behaviour labelled by SUMO's driver (`record_labelled`,
-DAgger) and the expert's episodes pushed off its speed now and then (`record_pushed`, DART)."""
+DAgger) and the expert's episodes pushed off its speed now and then (`record_pushed`, DART), or
+pushed to a standstill (`record_pushed(stop=True)`: how the expert sets off again)."""
 from __future__ import annotations
 
 from pathlib import Path
@@ -87,13 +88,15 @@ def record_labelled(scenario: str, behaviour, seeds: list[int], env_kwargs: dict
 class ExpertPusher:
     """A driver for DART-style recording with SUMO's own driver: now and then (probability `rate` per
     step) the ego is pushed for `steps` steps to a target speed off the expert's (current speed +
-    N(0, sigma) m/s), then handed back, so the recording shows the expert recovering from states
-    it would not drive into by itself. Labels come from the expert's own steps only (no branching)."""
+    N(0, sigma) m/s; with `to_stop`, a standstill), then handed back, so the recording shows the
+    expert recovering from states it would not drive into by itself (with `to_stop`: setting off
+    again from a stop it did not choose). Labels come from the expert's own steps only (no branching)."""
 
     env_kwargs = {"ego_driver": "sumo"}
 
-    def __init__(self, env, sigma: float, rate: float = 1 / 30, steps: int = 10) -> None:
+    def __init__(self, env, sigma: float, rate: float = 1 / 30, steps: int = 10, to_stop: bool = False) -> None:
         self.env, self.sigma, self.rate, self.steps = env, float(sigma), float(rate), int(steps)
+        self.to_stop = bool(to_stop)
         self.rng = np.random.default_rng(0)
         self.left = 0
 
@@ -104,20 +107,27 @@ class ExpertPusher:
     def act(self, obs):
         if self.left == 0 and self.rng.random() < self.rate:
             self.left = self.steps
-            self.env.push(float(self.env.states.speed[0] + self.rng.normal(0.0, self.sigma)))
+            offset = self.rng.normal(0.0, self.sigma)  # drawn either way: one random stream per seed
+            self.env.push(0.0 if self.to_stop else float(self.env.states.speed[0] + offset))
         elif self.left == 1:
             self.env.push(None)
         self.left = max(self.left - 1, 0)
         return np.zeros(ACTION_DIM, dtype=np.float32)  # ignored: SUMO (or the push) drives
 
 
+# stop pushes: one per ~5 s of driving, each braking to a standstill and holding it for 3 s in all
+STOP_PUSH_RATE, STOP_PUSH_STEPS = 1 / 50, 30
+
+
 def record_pushed(scenario: str, sigma: float, seeds: list[int], env_kwargs: dict | None = None,
-                  progress: bool = True) -> tuple[list[dict[str, list]], list]:
-    """Episodes of SUMO's driver with DART-style pushes (ExpertPusher); every episode is kept, the
-    pushed steps marked unlabelled. Returns (episodes, EpisodeResults)."""
+                  progress: bool = True, stop: bool = False) -> tuple[list[dict[str, list]], list]:
+    """Episodes of SUMO's driver with DART-style pushes (ExpertPusher; `stop`: pushes to a standstill,
+    sigma unused); every episode is kept, the pushed steps marked unlabelled. Returns (episodes, EpisodeResults)."""
     env = DrivingEnv(scenario, split="train", **{**(env_kwargs or {}), **ExpertPusher.env_kwargs})
-    return _record_episodes(env, ExpertPusher(env, sigma), seeds, lambda info: info.get("expert_action"),
-                            progress, "pushed expert")
+    pusher = (ExpertPusher(env, 0.0, STOP_PUSH_RATE, STOP_PUSH_STEPS, to_stop=True) if stop
+              else ExpertPusher(env, sigma))
+    return _record_episodes(env, pusher, seeds, lambda info: info.get("expert_action"),
+                            progress, "stopped expert" if stop else "pushed expert")
 
 
 def record_demos(scenario: str, episodes: int, out: Path, seed: int = 0, driver: str = "expert",

@@ -9,7 +9,9 @@ Building it (`train_prior`):
 1. `prior.demo_episodes` successful expert episodes on training traffic (data/<scenario>/demos_expert.npz),
    and `prior.pushed_episodes` DART-style ones: SUMO's driver pushed off its speed by N(0, push_sigma)
    m/s for a second now and then, labelled on its own steps only, so that the data shows how the expert
-   recovers from states it would not drive into (data/<scenario>/demos_pushed_<sigma>.npz);
+   recovers from states it would not drive into (data/<scenario>/demos_pushed_<sigma>.npz), and
+   `prior.stopped_episodes` ones pushed to a standstill now and then, which show it setting off
+   again from stops it did not choose (data/<scenario>/demos_stopped.npz);
 2. fit the K-member ensemble on them;
 3. DAgger, `prior.dagger_rounds` times: the current prior drives `prior.dagger_episodes` training
    episodes, SUMO's driver labels every state the prior visits (DrivingEnv.expert_action), the
@@ -59,8 +61,13 @@ COMMITTED_DIR = CHECKPOINTS_DIR
 # reset seeds of the prior's own closed-loop episodes on training traffic (apart from the demos')
 DAGGER_SEED_BASE = 100_000
 PUSHED_SEED_BASE = 50_000
+STOPPED_SEED_BASE = 60_000
 # the `prior:` keys that say which data the prior learns from (the rest are PriorConfig's)
-PIPELINE_KEYS = ("demo_episodes", "pushed_episodes", "push_sigma", "dagger_rounds", "dagger_episodes", "encoder")
+PIPELINE_KEYS = ("demo_episodes", "pushed_episodes", "push_sigma", "stopped_episodes", "dagger_rounds",
+                 "dagger_episodes", "encoder")
+# data settings younger than the committed priors: at their off value they stay out of a prior's key,
+# so that the priors fitted before them keep theirs
+KEYED_WHEN_SET = ("stopped_episodes",)
 # what np.load and reading an array raise on a truncated or corrupted .npz (or one without our keys)
 DAMAGED_NPZ = (zipfile.BadZipFile, EOFError, ValueError, KeyError, zlib.error)
 
@@ -110,17 +117,20 @@ def _holds(path: Path, episodes: int, **meta) -> bool:
 
 
 def ensure_pushed(scenario: str, episodes: int, sigma: float, env_kwargs: dict, seed: int = 0,
-                  progress: bool = True) -> Path:
-    """DART-style demonstrations (SUMO's driver, pushed off its speed now and then) holding at least
-    `episodes` episodes, recorded when missing: data/<scenario>/demos_pushed_<sigma>[<settings>].npz."""
-    path = DATA_DIR / scenario / f"demos_pushed_{sigma:g}{obs_settings_tag(env_kwargs)}.npz"
+                  progress: bool = True, stop: bool = False) -> Path:
+    """DART-style demonstrations (SUMO's driver, pushed off its speed now and then; `stop`: pushed to a
+    standstill) holding at least `episodes` episodes, recorded when missing:
+    data/<scenario>/demos_pushed_<sigma>[<settings>].npz, or demos_stopped[<settings>].npz."""
+    name = "demos_stopped" if stop else f"demos_pushed_{sigma:g}"
+    path = DATA_DIR / scenario / f"{name}{obs_settings_tag(env_kwargs)}.npz"
     if _holds(path, episodes, seed=seed):
         return path
     # episode i of seed k: reset seed base + k * 10000 + i, so a longer file starts with a shorter one
-    seeds = [PUSHED_SEED_BASE + seed * 10_000 + i for i in range(episodes)]
-    recorded, _ = record_pushed(scenario, sigma, seeds, env_kwargs, progress=progress)
-    save_demos(path, recorded, {"scenario": scenario, "driver": "expert_pushed", "episodes": episodes,
-                                "seed": seed, "sigma": sigma})
+    base = STOPPED_SEED_BASE if stop else PUSHED_SEED_BASE
+    seeds = [base + seed * 10_000 + i for i in range(episodes)]
+    recorded, _ = record_pushed(scenario, sigma, seeds, env_kwargs, progress=progress, stop=stop)
+    meta = {"driver": "expert_stopped"} if stop else {"driver": "expert_pushed", "sigma": sigma}
+    save_demos(path, recorded, {"scenario": scenario, **meta, "episodes": episodes, "seed": seed})
     return path
 
 
@@ -146,7 +156,8 @@ def demos_digest(path: Path) -> str:
 def prior_key(config: dict, demos: Path) -> str:
     digest = demos_digest(demos)
     env = {k: config["env"].get(k) for k in OBS_SETTINGS}
-    key = json.dumps({"scenario": config["scenario"], "prior": config["prior"], "env": env, "demos": digest},
+    prior = {k: v for k, v in config["prior"].items() if k not in KEYED_WHEN_SET or v}
+    key = json.dumps({"scenario": config["scenario"], "prior": prior, "env": env, "demos": digest},
                      sort_keys=True)
     return hashlib.sha256(key.encode()).hexdigest()[:12]
 
@@ -173,7 +184,8 @@ def fit_prior(config: dict, data: dict, device: str = "cpu", progress: bool = Tr
 
 def demonstration_datasets(config: dict, progress: bool = True) -> list[dict[str, np.ndarray]]:
     """The demonstrations a prior of this config learns from before any DAgger round: the expert's
-    clean episodes and, with prior.pushed_episodes, the pushed ones (recorded when missing)."""
+    clean episodes and, with prior.pushed_episodes and prior.stopped_episodes, the pushed ones
+    (recorded when missing)."""
     p, scenario = config["prior"], config["scenario"]
     env_kwargs = env_kwargs_of(config)
     demos = ensure_demos(scenario, p["demo_episodes"], env_kwargs, seed=p["seed"], progress=progress)
@@ -181,6 +193,9 @@ def demonstration_datasets(config: dict, progress: bool = True) -> list[dict[str
     if p["pushed_episodes"]:
         pushed = ensure_pushed(scenario, p["pushed_episodes"], p["push_sigma"], env_kwargs, p["seed"], progress)
         datasets.append(load_demos(pushed, episodes=p["pushed_episodes"]))
+    if p["stopped_episodes"]:
+        stopped = ensure_pushed(scenario, p["stopped_episodes"], 0.0, env_kwargs, p["seed"], progress, stop=True)
+        datasets.append(load_demos(stopped, episodes=p["stopped_episodes"]))
     return datasets
 
 
@@ -279,7 +294,7 @@ def check_prior_settings(config: dict) -> None:
     for key in ("demo_episodes", "members"):
         if p[key] < 1:
             raise UserInputError(f"prior.{key}: must be >= 1, got {p[key]!r}")
-    for key in ("dagger_rounds", "dagger_episodes", "epochs", "pushed_episodes", "push_sigma"):
+    for key in ("dagger_rounds", "dagger_episodes", "epochs", "pushed_episodes", "push_sigma", "stopped_episodes"):
         if p[key] < 0:
             raise UserInputError(f"prior.{key}: must be >= 0, got {p[key]!r}")
     if p["dagger_episodes"] < 1:

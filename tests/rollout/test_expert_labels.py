@@ -142,3 +142,21 @@ def test_pushed_expert_recording_labels_only_the_experts_own_steps():
     env = DrivingEnv("left_turn")
     with pytest.raises(RuntimeError, match="push: needs a SUMO-driven episode"):
         env.push(3.0)
+
+
+def test_stop_pushes_bring_the_ego_to_a_standstill_and_label_the_experts_restart():
+    """record_pushed(stop=True): pushes brake the ego to a standstill (unlabelled steps at 0 m/s), and
+    the labelled steps after a push show SUMO's driver setting off again."""
+    episodes, results = record_pushed("left_turn", sigma=0.0, seeds=[0, 1], progress=False, stop=True)
+    data = episodes_dataset(episodes)
+    flags = data[LABELLED]
+    assert 0.3 < flags.mean() < 0.98
+    speed_now = data["node_features"][:, -1, 0, 2] * 15.0
+    label_speed = (data["actions"][:, 0] + 1) * 5.0
+    assert (speed_now[~flags] < 0.05).any()  # a push reached a standstill
+    starts = set(data["episode_starts"].tolist())
+    handed_back = [i for i in range(1, len(flags)) if flags[i] and not flags[i - 1] and i not in starts]
+    assert handed_back, "no push ended inside an episode"
+    after = np.array(handed_back)
+    # from a standstill the expert mostly accelerates at once (or waits, where traffic says so)
+    assert (label_speed[after] > speed_now[after] + 0.05).mean() >= 0.5

@@ -278,10 +278,15 @@ def validate(gate: Gate, scenario: str, episodes: int, seed: int = 0, split: str
             "override_share": round(sum(r["overrides"] for r in rows) / max(n_dec, 1), 3)}
 
 
-def load_prior(scenario: str) -> ExpertPrior:
-    path = CHECKPOINTS_DIR / scenario / "prior.pt"
+def prior_path(config: dict) -> Path:
+    """The prior a run gates: its --prior, else (and in runs from before --prior) the committed one."""
+    return Path(config.get("prior") or CHECKPOINTS_DIR / config["scenario"] / "prior.pt")
+
+
+def load_prior(config: dict) -> ExpertPrior:
+    path = prior_path(config)
     if not path.is_file():
-        raise UserInputError(f"{path}: no committed prior for {scenario}")
+        raise UserInputError(f"{path}: no such prior for {config['scenario']}")
     return ExpertPrior.load(path)
 
 
@@ -289,6 +294,8 @@ def train(a: argparse.Namespace) -> None:
     run = PROJECT_ROOT / "runs" / "screen" / a.name
     if run.exists():
         raise UserInputError(f"{run}: already exists (choose another --name, or continue it: gate_prior.py resume {run})")
+    if a.prior is not None and not Path(a.prior).is_file():
+        raise UserInputError(f"--prior {a.prior}: no such file")
     run.mkdir(parents=True)
     config = {k: v for k, v in vars(a).items() if k != "func"}
     atomic_write_text(run / "config.json", json.dumps(config, indent=2) + "\n")
@@ -345,7 +352,7 @@ class GateTraining:
         self.run_dir, self.config = run, config
         self.rng = np.random.default_rng(a.seed)
         torch.manual_seed(a.seed)
-        self.features = PriorFeatures(load_prior(a.scenario))
+        self.features = PriorFeatures(load_prior(config))
         self.max_episode = load_catalogue()[a.scenario].max_steps
         max_steps = self.max_episode if a.time_aware else None
         in_dim = self.features.dim + (2 if a.time_aware else 0)
@@ -443,7 +450,7 @@ def load_gate(run: str) -> tuple[Gate, dict]:
         raise UserInputError(f"{path}: no such file (a gate_prior.py run folder holds best.pt)")
     ck = load_checkpoint(path)
     cfg = {**ck["config"], "best_sim_steps": ck["sim_steps"]}
-    features = PriorFeatures(load_prior(cfg["scenario"]))
+    features = PriorFeatures(load_prior(cfg))
     time_aware = cfg.get("time_aware", False)
     q = make_gate_q(features.dim + (2 if time_aware else 0), len(cfg["options"]), cfg.get("heads", 1))
     q.load_state_dict(ck["q"])
@@ -514,7 +521,7 @@ def evaluate(a: argparse.Namespace) -> None:
             w.writerows(rows)
     out = {"run": a.run, "best_sim_steps": cfg["best_sim_steps"], "split": a.split, "seed": a.seed, **res}
     if a.against_prior:  # the prior alone on the same episodes, from (or into) the evaluation store
-        prior = evaluate_prior(CHECKPOINTS_DIR / cfg["scenario"] / "prior.pt", cfg["scenario"], a.episodes,
+        prior = evaluate_prior(prior_path(cfg), cfg["scenario"], a.episodes,
                                workers=1, progress=False, split=a.split, seed=a.seed)
         base = {r.seed: bool(r.success) for r in prior}
         wins = sum(r["success"] and not base[r["seed"]] for r in rows)
@@ -550,6 +557,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="subtracted from the learned reward of every decision that overrides the prior")
     t.add_argument("--heads", type=int, default=1,
                    help="gates learnt side by side; with more than one the prior is overridden only where all agree")
+    t.add_argument("--prior", default=None, metavar="FILE",
+                   help="the prior.pt to gate (default: the scenario's committed checkpoints/<scenario>/prior.pt)")
     t.add_argument("--seed", type=int, default=0)
     t.set_defaults(func=train)
     c = sub.add_parser("resume", help="continue a killed run from its last.pt, with the config it started with")

@@ -5,6 +5,7 @@ gate's clock and its terminal timeouts; a killed training run resuming exactly."
 import argparse
 import importlib.util
 import json
+from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
@@ -209,7 +210,7 @@ def road(monkeypatch, tmp_path):
     """gate_prior's training on RoadEnv, its run folders under tmp_path/<root>/runs/screen."""
     monkeypatch.setattr(gate_prior, "DrivingEnv", RoadEnv)
     monkeypatch.setattr(gate_prior, "PriorFeatures", RoadFeatures)
-    monkeypatch.setattr(gate_prior, "load_prior", lambda scenario: None)
+    monkeypatch.setattr(gate_prior, "load_prior", lambda config: None)
     monkeypatch.setattr(gate_prior, "load_catalogue", lambda: {"road": RoadEnv.scenario})
     monkeypatch.setattr(RoadEnv, "resets", 0)
     monkeypatch.setattr(RoadEnv, "crash_at_reset", None)
@@ -253,6 +254,19 @@ def test_a_killed_gate_run_resumes_exactly_as_if_it_had_not_stopped(road, heads)
     assert run_record(run) == whole
     with pytest.raises(gate_prior.UserInputError, match="already finished"):
         gate_prior.resume(argparse.Namespace(run=str(run)))
+
+
+def test_a_missing_prior_file_is_refused_before_a_run_folder_is_made(road, tmp_path):
+    with pytest.raises(gate_prior.UserInputError, match="--prior nowhere.pt: no such file"):
+        road("missing", "--prior", "nowhere.pt")
+    assert not (tmp_path / "missing" / "runs" / "screen" / "g").exists()
+
+
+def test_a_run_gates_its_own_prior_and_older_runs_the_committed_one():
+    assert gate_prior.prior_path({"scenario": "left_turn", "prior": "data/p.pt"}) == Path("data/p.pt")
+    committed = gate_prior.CHECKPOINTS_DIR / "left_turn" / "prior.pt"
+    assert gate_prior.prior_path({"scenario": "left_turn", "prior": None}) == committed
+    assert gate_prior.prior_path({"scenario": "left_turn"}) == committed  # config.json from before --prior
 
 
 def test_a_gate_run_killed_before_its_first_checkpoint_starts_again_in_its_folder(road):

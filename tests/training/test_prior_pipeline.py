@@ -60,9 +60,22 @@ def test_demo_digest_ignores_the_zip_container(data_dirs, tmp_path):
     assert pipeline.demos_digest(tmp_path / "a.npz") != pipeline.demos_digest(tmp_path / "c.npz")
 
 
+def test_stop_pushed_demos_change_the_priors_key_only_when_asked_for(tmp_path):
+    """prior.stopped_episodes: 0 keeps the key of priors fitted before the setting existed (the
+    committed ones); any other count is another prior."""
+    episode = {"actions": [np.zeros(2, np.float32)] * 3, "bev": [np.zeros((3, 4, 4), np.uint8)] * 3}
+    save_demos(tmp_path / "a.npz", [episode], {"seed": 0})
+    config = tiny_config()
+    without = {**config, "prior": {k: v for k, v in config["prior"].items() if k != "stopped_episodes"}}
+    assert config["prior"]["stopped_episodes"] == 0
+    assert pipeline.prior_key(config, tmp_path / "a.npz") == pipeline.prior_key(without, tmp_path / "a.npz")
+    asked = tiny_config(**{"prior.stopped_episodes": 40})
+    assert pipeline.prior_key(asked, tmp_path / "a.npz") != pipeline.prior_key(config, tmp_path / "a.npz")
+
+
 @pytest.mark.parametrize("key,value", [("demo_episodes", 0), ("members", 0), ("dagger_rounds", -1),
                                        ("dagger_episodes", 0), ("epochs", -2),
-                                       ("pushed_episodes", -1)])
+                                       ("pushed_episodes", -1), ("stopped_episodes", -1)])
 def test_bad_prior_settings_fail_before_any_work(data_dirs, key, value):
     with pytest.raises(UserInputError, match=f"prior.{key}: must be"):
         pipeline.ensure_prior(tiny_config(**{f"prior.{key}": value}), progress=False)

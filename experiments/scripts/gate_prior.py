@@ -24,7 +24,8 @@ killed run from it exactly as if it had not stopped.
 
 `evaluate` drives a run's best.pt greedily on a split (val or test) and prints one JSON line: success,
 collisions, timeouts, and the share of decisions that overrode the prior; with `--against-prior`, also
-the prior alone on the same episodes and the exact McNemar p-value of the pairing. `trace` prints a
+the run's prior alone on the same episodes (`--against-prior FILE`: that prior instead, e.g. the
+committed one for a run with --prior) and the exact McNemar p-value of the pairing. `trace` prints a
 run's best.pt decision by decision (option, edge, position, speed) on chosen reset seeds. `q-spread`
 prints, per run, the gate's value of each option on the expert's stopped, braking and cruising demo
 states (data/<scenario>/demos_expert.npz, `make demos`): a gate that has learnt when to wait values
@@ -512,6 +513,11 @@ def q_spread(a: argparse.Namespace) -> None:
 
 def evaluate(a: argparse.Namespace) -> None:
     gate, cfg = load_gate(a.run)
+    baseline = None
+    if a.against_prior is not None:
+        baseline = Path(a.against_prior) if a.against_prior else prior_path(cfg)
+        if not baseline.is_file():
+            raise UserInputError(f"--against-prior {baseline}: no such file")
     rows: list[dict] = []
     res = validate(gate, cfg["scenario"], a.episodes, a.seed, a.split, rows)
     if a.out:
@@ -520,14 +526,14 @@ def evaluate(a: argparse.Namespace) -> None:
             w.writeheader()
             w.writerows(rows)
     out = {"run": a.run, "best_sim_steps": cfg["best_sim_steps"], "split": a.split, "seed": a.seed, **res}
-    if a.against_prior:  # the prior alone on the same episodes, from (or into) the evaluation store
-        prior = evaluate_prior(prior_path(cfg), cfg["scenario"], a.episodes,
+    if baseline is not None:  # a prior alone on the same episodes, from (or into) the evaluation store
+        prior = evaluate_prior(baseline, cfg["scenario"], a.episodes,
                                workers=1, progress=False, split=a.split, seed=a.seed)
         base = {r.seed: bool(r.success) for r in prior}
         wins = sum(r["success"] and not base[r["seed"]] for r in rows)
         losses = sum(base[r["seed"]] and not r["success"] for r in rows)
-        out.update(prior_success=round(float(np.mean(list(base.values()))), 3), gate_only=wins, prior_only=losses,
-                   mcnemar_p=round(mcnemar_exact_p(wins, losses), 4))
+        out.update(prior=str(baseline), prior_success=round(float(np.mean(list(base.values()))), 3),
+                   gate_only=wins, prior_only=losses, mcnemar_p=round(mcnemar_exact_p(wins, losses), 4))
     print(json.dumps(out))
 
 
@@ -570,8 +576,8 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--seed", type=int, default=50, help="first reset seed")
     e.add_argument("--episodes", type=int, default=150)
     e.add_argument("--out", default=None, help="also write one CSV row per episode here")
-    e.add_argument("--against-prior", action="store_true",
-                   help="pair every episode with the prior alone on it (exact McNemar)")
+    e.add_argument("--against-prior", nargs="?", const="", default=None, metavar="FILE",
+                   help="pair every episode with a prior alone on it (exact McNemar): the run's own, or FILE")
     e.set_defaults(func=evaluate)
     r = sub.add_parser("trace", help="print a run's best.pt decision by decision on chosen episodes")
     r.add_argument("run")

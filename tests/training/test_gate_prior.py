@@ -342,3 +342,11 @@ def test_resuming_with_a_config_that_lacks_settings_names_them(road):
     (run / "config.json").write_text(json.dumps(config))
     with pytest.raises(gate_prior.UserInputError, match="config.json: lacks gamma, heads"):
         gate_prior.resume(argparse.Namespace(run=str(run)))
+
+
+def test_evaluate_refuses_a_missing_baseline_prior_before_driving_any_episode(monkeypatch):
+    run = PROJECT_ROOT / "results" / "screen" / "gate_vote3"
+    monkeypatch.setattr(gate_prior, "validate", lambda *a, **kw: pytest.fail("drove episodes"))
+    args = gate_prior.build_parser().parse_args(["evaluate", str(run), "--against-prior", "nowhere.pt"])
+    with pytest.raises(gate_prior.UserInputError, match="--against-prior nowhere.pt: no such file"):
+        args.func(args)

@@ -16,8 +16,11 @@ untrained gate is the prior itself. With `--heads K` K such gates learn side by 
 replay (each on batches of its own) and the prior is overridden only where all K choose the same
 override. best.pt is chosen during training by the success of the greedy
 gate on validation reset seeds 0..select-episodes-1 (every `--select-every` simulation steps and at
-the end; ties to the later), as `select.rule: validation` does; the untrained gate is the prior, whose
-score on those episodes is measured once at the start. The run folder holds config.json,
+the end; ties to the later), as `select.rule: validation` does; `--select-seeds 0 200` validates on
+two such blocks (reset seeds 200+ see the traffic of 0+ with other entry times, so both stay off
+the decision episodes 50-199). The untrained gate is the prior, whose score on those episodes is
+measured once at the start; `--keep-validated` keeps every validated gate as validated/step_N.pt,
+which `evaluate --weights` takes. The run folder holds config.json,
 evaluations.csv, progress.jsonl, best.pt and last.pt, written after every validation with all a run
 needs to go on (gate, target, optimiser, replay, counters, random state): `resume` continues a
 killed run from it exactly as if it had not stopped.
@@ -266,10 +269,10 @@ def update(q: GateQ | UnanimousGateQ, target: GateQ | UnanimousGateQ, opt: torch
     return loss.item() / len(losses)
 
 
-def validate(gate: Gate, scenario: str, episodes: int, seed: int = 0, split: str = "val",
-             rows_out: list | None = None) -> dict:
+def validate(gate: Gate, scenario: str, seeds: list[int], split: str = "val", rows_out: list | None = None) -> dict:
+    """The greedy gate on the split's episodes of these reset seeds: success, collisions, timeouts, override share."""
     env = DrivingEnv(scenario, split=split)
-    rows = [gate.episode(env, s) for s in range(seed, seed + episodes)]
+    rows = [gate.episode(env, s) for s in seeds]
     env.close()
     if rows_out is not None:
         rows_out.extend(rows)
@@ -393,14 +396,17 @@ class GateTraining:
 
     def validate_and_checkpoint(self) -> None:
         c = self.counters
-        res = validate(self.gate, self.a.scenario, self.a.select_episodes)
+        res = validate(self.gate, self.a.scenario, selection_seeds(self.config))
         with (self.run_dir / "evaluations.csv").open("a", newline="") as f:
             csv.writer(f).writerow([c["sim_steps"], c["updates"], res["success"], res["collisions"], res["timeouts"],
                                     res["override_share"]])
+        gate_weights = {"q": self.q.state_dict(), "sim_steps": c["sim_steps"], "config": self.config}
+        if self.config.get("keep_validated"):
+            (self.run_dir / "validated").mkdir(exist_ok=True)
+            atomic_torch_save(gate_weights, self.run_dir / "validated" / f"step_{c['sim_steps']}.pt")
         if res["success"] >= c["best"]:  # ties to the later
             c["best"] = res["success"]
-            atomic_torch_save({"q": self.q.state_dict(), "sim_steps": c["sim_steps"], "config": self.config},
-                              self.run_dir / "best.pt")
+            atomic_torch_save(gate_weights, self.run_dir / "best.pt")
         print(json.dumps({"validation": res, "sim_steps": c["sim_steps"]}), flush=True)
         c["validated"] = True
         c["done"] = c["sim_steps"] + self.max_episode > self.a.steps
@@ -444,9 +450,17 @@ class GateTraining:
                           "wall_s": round(time.time() - self.t0, 1), "best_val": c["best"]}), flush=True)
 
 
-def load_gate(run: str) -> tuple[Gate, dict]:
-    """A run folder's best.pt as a greedy gate, with the run's training config."""
-    path = Path(run) / "best.pt"
+def selection_seeds(config: dict) -> list[int]:
+    """The validation reset seeds that choose best.pt: --select-episodes from each of --select-seeds
+    (runs from before --select-seeds: 0 on)."""
+    n = config["select_episodes"]
+    return [start + i for start in config.get("select_seeds", [0]) for i in range(n)]
+
+
+def load_gate(run: str, weights: str = "best.pt") -> tuple[Gate, dict]:
+    """A run folder's best.pt (or another of its gate files, e.g. validated/step_N.pt) as a greedy
+    gate, with the run's training config."""
+    path = Path(run) / weights
     if not path.is_file():
         raise UserInputError(f"{path}: no such file (a gate_prior.py run folder holds best.pt)")
     ck = load_checkpoint(path)
@@ -512,20 +526,21 @@ def q_spread(a: argparse.Namespace) -> None:
 
 
 def evaluate(a: argparse.Namespace) -> None:
-    gate, cfg = load_gate(a.run)
+    gate, cfg = load_gate(a.run, a.weights)
     baseline = None
     if a.against_prior is not None:
         baseline = Path(a.against_prior) if a.against_prior else prior_path(cfg)
         if not baseline.is_file():
             raise UserInputError(f"--against-prior {baseline}: no such file")
     rows: list[dict] = []
-    res = validate(gate, cfg["scenario"], a.episodes, a.seed, a.split, rows)
+    res = validate(gate, cfg["scenario"], list(range(a.seed, a.seed + a.episodes)), a.split, rows)
     if a.out:
         with open(a.out, "w", newline="") as f:
             w = csv.DictWriter(f, fieldnames=list(rows[0]))
             w.writeheader()
             w.writerows(rows)
-    out = {"run": a.run, "best_sim_steps": cfg["best_sim_steps"], "split": a.split, "seed": a.seed, **res}
+    out = {"run": a.run, "weights": a.weights, "best_sim_steps": cfg["best_sim_steps"], "split": a.split,
+           "seed": a.seed, **res}
     if baseline is not None:  # a prior alone on the same episodes, from (or into) the evaluation store
         prior = evaluate_prior(baseline, cfg["scenario"], a.episodes,
                                workers=1, progress=False, split=a.split, seed=a.seed)
@@ -556,7 +571,11 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--buffer", type=int, default=20_000, help="decisions kept")
     t.add_argument("--updates-per-decision", type=float, default=2.0)
     t.add_argument("--select-every", type=int, default=10_000, help="simulation steps between validations")
-    t.add_argument("--select-episodes", type=int, default=50)
+    t.add_argument("--select-episodes", type=int, default=50, help="validation episodes per --select-seeds start")
+    t.add_argument("--select-seeds", type=int, nargs="+", default=[0], metavar="START",
+                   help="first reset seeds of the validation blocks that choose best.pt (e.g. 0 200: two blocks)")
+    t.add_argument("--keep-validated", action="store_true",
+                   help="also keep every validated gate as validated/step_N.pt (as best.pt; for the record)")
     t.add_argument("--time-aware", action="store_true",
                    help="the gate also sees the share of the episode left and its run of overrides; a timeout is terminal")
     t.add_argument("--override-cost", type=float, default=0.0,
@@ -576,6 +595,7 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--seed", type=int, default=50, help="first reset seed")
     e.add_argument("--episodes", type=int, default=150)
     e.add_argument("--out", default=None, help="also write one CSV row per episode here")
+    e.add_argument("--weights", default="best.pt", help="the gate file in the run folder (e.g. validated/step_N.pt)")
     e.add_argument("--against-prior", nargs="?", const="", default=None, metavar="FILE",
                    help="pair every episode with a prior alone on it (exact McNemar): the run's own, or FILE")
     e.set_defaults(func=evaluate)
@@ -598,8 +618,10 @@ def main() -> None:
             raise UserInputError("--options: must start with follow and name each option once")
         if a.scenario not in load_catalogue():
             raise UserInputError(f"scenario: unknown value {a.scenario!r}")
-        if a.hold < 1 or a.n_step < 1 or a.steps < 1 or a.heads < 1:
-            raise UserInputError("--hold, --n-step, --steps and --heads: must be >= 1")
+        if a.hold < 1 or a.n_step < 1 or a.steps < 1 or a.heads < 1 or a.select_episodes < 1:
+            raise UserInputError("--hold, --n-step, --steps, --heads and --select-episodes: must be >= 1")
+        if min(a.select_seeds) < 0:
+            raise UserInputError("--select-seeds: reset seeds must be >= 0")
         if not 0 <= a.override_cost < float("inf"):  # NaN fails this too
             raise UserInputError(f"--override-cost: must be a finite number >= 0, not {a.override_cost}")
     a.func(a)

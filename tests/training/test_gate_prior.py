@@ -350,3 +350,21 @@ def test_evaluate_refuses_a_missing_baseline_prior_before_driving_any_episode(mo
     args = gate_prior.build_parser().parse_args(["evaluate", str(run), "--against-prior", "nowhere.pt"])
     with pytest.raises(gate_prior.UserInputError, match="--against-prior nowhere.pt: no such file"):
         args.func(args)
+
+
+def test_selection_takes_episodes_from_every_block_and_runs_from_before_start_at_zero():
+    assert gate_prior.selection_seeds({"select_episodes": 3, "select_seeds": [0, 200]}) == [0, 1, 2, 200, 201, 202]
+    assert gate_prior.selection_seeds({"select_episodes": 2}) == [0, 1]
+
+
+def test_kept_validated_gates_are_the_ones_validated_and_best_pt_is_one_of_them(road):
+    run = road("kept", "--keep-validated", "--select-seeds", "0", "7")
+    rows = (run / "evaluations.csv").read_text().splitlines()[1:]
+    steps = [int(row.split(",")[0]) for row in rows]
+    kept = {int(f.stem.removeprefix("step_")): torch.load(f, weights_only=False)
+            for f in (run / "validated").glob("step_*.pt")}
+    assert sorted(kept) == steps
+    best, last = (torch.load(run / name, weights_only=False) for name in ("best.pt", "last.pt"))
+    same = [lambda a, b=b: all(torch.equal(a[k], b[k]) for k in a) for b in (best["q"], last["q"])]
+    assert same[0](kept[best["sim_steps"]]["q"]) and same[1](kept[steps[-1]]["q"])
+    assert kept[best["sim_steps"]]["config"]["select_seeds"] == [0, 7]

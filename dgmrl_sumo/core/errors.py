@@ -1,4 +1,9 @@
 """Errors that reach the user as one line and exit code 2."""
+from __future__ import annotations
+
+import sys
+from collections.abc import Callable
+from pathlib import Path
 
 
 class UserInputError(Exception):
@@ -13,3 +18,13 @@ class UserInputError(Exception):
 class WorkerFailed(RuntimeError):
     """A worker process died (killed, out of memory, a crash in SUMO). The CLI prints it on one
     line and exits with code 1."""
+
+
+def run_script(main: Callable[[], object], script: str) -> None:
+    """Run an experiments/scripts main(): a UserInputError becomes one line on stderr, prefixed with
+    the script's file name, and exit code 2, as the CLI reports it."""
+    try:
+        main()
+    except UserInputError as exc:
+        print(f"{Path(script).name}: {exc}", file=sys.stderr)
+        raise SystemExit(2) from None

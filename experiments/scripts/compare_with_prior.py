@@ -15,10 +15,9 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 from pathlib import Path
 
-from dgmrl_sumo.core.errors import UserInputError
+from dgmrl_sumo.core.errors import UserInputError, run_script
 from dgmrl_sumo.core.paths import CHECKPOINTS_DIR
 from dgmrl_sumo.core.yamlfile import read_yaml
 from dgmrl_sumo.evaluation.evaluate import evaluate_prior, evaluate_run
@@ -62,8 +61,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    try:
-        main()
-    except UserInputError as exc:
-        print(f"{Path(__file__).name}: {exc}", file=sys.stderr)
-        sys.exit(2)
+    run_script(main, __file__)

@@ -39,7 +39,6 @@ from __future__ import annotations
 import argparse
 import csv
 import json
-import sys
 import time
 from pathlib import Path
 
@@ -50,7 +49,7 @@ from torch import nn
 from dgmrl_sumo.agents.common import atomic_torch_save, load_checkpoint, obs_to_tensors, polyak_update
 from dgmrl_sumo.agents.distributions import mixture_moments
 from dgmrl_sumo.agents.prior import ExpertPrior
-from dgmrl_sumo.core.errors import UserInputError
+from dgmrl_sumo.core.errors import UserInputError, run_script
 from dgmrl_sumo.core.files import atomic_write_text
 from dgmrl_sumo.core.paths import CHECKPOINTS_DIR, PROJECT_ROOT
 from dgmrl_sumo.envs.driving_env import DrivingEnv
@@ -628,8 +627,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    try:
-        main()
-    except UserInputError as exc:
-        print(f"{Path(__file__).name}: {exc}", file=sys.stderr)
-        raise SystemExit(2) from None
+    run_script(main, __file__)

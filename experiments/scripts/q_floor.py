@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -21,7 +20,7 @@ import torch
 from dgmrl_sumo.agents.common import load_checkpoint, obs_to_tensors
 from dgmrl_sumo.agents.prior import ExpertPrior
 from dgmrl_sumo.agents.sac_kl import SACKL
-from dgmrl_sumo.core.errors import UserInputError
+from dgmrl_sumo.core.errors import run_script
 from dgmrl_sumo.envs.driving_env import DrivingEnv
 from dgmrl_sumo.rollout.episodes import run_episode
 
@@ -84,8 +83,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    try:
-        main()
-    except UserInputError as exc:  # a bad scenario, shift or run folder: one line, exit 2
-        print(f"{Path(__file__).name}: {exc}", file=sys.stderr)
-        raise SystemExit(2) from None
+    run_script(main, __file__)

@@ -13,16 +13,15 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 from pathlib import Path
 
 import numpy as np
 import torch
 
 from dgmrl_sumo.agents.prior import ExpertPrior
-from dgmrl_sumo.core.errors import UserInputError
+from dgmrl_sumo.core.errors import UserInputError, run_script
 from dgmrl_sumo.envs.driving_env import DrivingEnv
-from dgmrl_sumo.evaluation.stats import mcnemar_exact_p
+from dgmrl_sumo.evaluation.stats import paired_with_baseline
 from dgmrl_sumo.rollout.episodes import run_episode
 
 STOP_ACTION = np.array([-1.0, 0.0], np.float32)
@@ -69,21 +68,18 @@ def main() -> None:
         driver = StoppedPrior(prior, tuple(a.stop_window), a.stop_steps)
         results = [run_episode(env, driver, s) for s in range(a.seed, a.seed + a.episodes)]
         env.close()
-        won = np.array([r.success for r in results])
         row = {"scenario": a.scenario, "prior": path, "val_seeds": [a.seed, a.seed + a.episodes - 1],
-               "stop_window": a.stop_window, "stop_steps": a.stop_steps, "success": round(float(won.mean()), 4),
+               "stop_window": a.stop_window, "stop_steps": a.stop_steps,
+               "success": round(float(np.mean([r.success for r in results])), 4),
                "collisions": sum(r.collision for r in results), "timeouts": sum(r.timeout for r in results)}
         if first is None:
-            first = won
+            first = results
         else:
-            wins, losses = int((won & ~first).sum()), int((first & ~won).sum())
-            row.update(won_against_first=wins, lost_against_first=losses, mcnemar_p=round(mcnemar_exact_p(wins, losses), 4))
+            paired = paired_with_baseline(path, a.scenario, [results], first)
+            row.update(won_against_first=paired.wins, lost_against_first=paired.losses,
+                       mcnemar_p=round(paired.p_value, 4))
         print(json.dumps(row), flush=True)
 
 
 if __name__ == "__main__":
-    try:
-        main()
-    except UserInputError as exc:
-        print(f"{Path(__file__).name}: {exc}", file=sys.stderr)
-        sys.exit(2)
+    run_script(main, __file__)

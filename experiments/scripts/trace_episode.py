@@ -12,13 +12,11 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
-from pathlib import Path
 
 import numpy as np
 import torch
 
-from dgmrl_sumo.core.errors import UserInputError
+from dgmrl_sumo.core.errors import UserInputError, run_script
 from dgmrl_sumo.core.paths import CHECKPOINTS_DIR
 from dgmrl_sumo.drivers.learned import load_policy
 from dgmrl_sumo.envs.driving_env import DrivingEnv
@@ -71,8 +69,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    try:
-        main()
-    except UserInputError as exc:  # a bad scenario, shift or run folder: one line, exit 2
-        print(f"{Path(__file__).name}: {exc}", file=sys.stderr)
-        raise SystemExit(2) from None
+    run_script(main, __file__)

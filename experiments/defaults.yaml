@@ -1,7 +1,7 @@
 # Shared defaults of every method; experiments/<method>.yaml overrides them, `--set key=value` too.
 # This file is also the schema: keys not listed here are rejected.
 method: ""                # filled in with the method file's name
-family: sac_kl            # training loop: sac_kl (DGMRL, EPRL, SAC) | ppo (PPO, GAIL)
+family: sac_kl            # training loop: sac_kl (DGMRL, EPRL, SAC) | ppo (PPO, GAIL) | gate (a gate over the prior)
 scenario: left_turn
 seed: 0
 device: auto              # auto takes CUDA when present
@@ -109,11 +109,29 @@ gail:                     # GAIL: PPO on a discriminator's reward (family ppo, e
   demo_episodes: 40       # expert episodes (the same data/<scenario>/demos_expert.npz as the prior)
   reward: neg_log_one_minus_d  # -log(1 - D) >= 0 (default) | log_d: log D <= 0
   env_reward_coef: 0.0    # weight of the env's +1/-1 reward added to the GAIL reward (0: pure GAIL)
+gate:                     # family gate: a double DQN over options on the frozen expert prior's features
+  options: [follow, stop] # follow (the prior drives) first; stop (target speed 0) and go (full speed) hold the lane
+  hold: 5                 # simulation steps of 0.1 s each decision's option is kept
+  heads: 3                # gates learnt side by side; with more than one the prior is overridden only where all agree
+  hidden: 256             # width of each head's two hidden layers
+  override_cost: 0.01     # subtracted from the learned reward of every decision that overrides the prior
+  time_aware: false       # true: the gate also sees the share of the episode left and its run of overrides
+  gamma: 0.99             # per simulation step (gamma^steps per option)
+  n_step: 4               # options per target
+  lr: 3.0e-4
+  batch_size: 64          # per head
+  buffer_size: 20000      # decisions kept
+  warmup_steps: 5000      # simulation steps before the first update
+  warmup_epsilon: 0.3     # exploration during the warm-up (epsilon-greedy over options)
+  epsilon: 0.1            # exploration after it
+  updates_per_decision: 2.0
+  tau: 0.005              # Polyak rate of the target heads
 select:                   # which checkpoint is best.pt
   rule: train_window      # train_window: the paper's (best mean training return over log.window episodes)
                           # validation: deterministic episodes on the scenario's val seeds (never test)
   every: 5000             # validation: simulation steps between evaluations (plus one at the start and the end)
-  episodes: 50            # validation: episodes per evaluation (val reset seeds 0 .. episodes-1)
+  episodes: 50            # validation: episodes per evaluation and block (val reset seeds start .. start+episodes-1)
+  starts: [0]             # validation: the first reset seed of each block (e.g. [0, 200]: two blocks)
 log:
   window: 20              # success rate over the last N episodes, as the paper's curves
   checkpoint_every: 5000  # env steps between last.pt writes

@@ -13,29 +13,36 @@ from typing import Any
 
 import torch
 
+from dgmrl_sumo.agents.gate import Gate, GateAgent, GateConfig, PriorFeatures, check_gate_run, make_gate_q
 from dgmrl_sumo.agents.ppo import PPOAgent, PPOConfig
 from dgmrl_sumo.agents.sac_kl import SACKL, SACKLConfig
 from dgmrl_sumo.core.config_section import ConfigSection
 from dgmrl_sumo.core.errors import UserInputError
 from dgmrl_sumo.envs.spec import ACTION_DIM, OBS_KEYS
 from dgmrl_sumo.models import EncoderConfig
+from dgmrl_sumo.scenarios.catalogue import get_scenario
 
 
 @dataclass(frozen=True)
 class Family:
     """One training family: its agent class, its settings block (``settings.SECTION``), how a
     config builds the agent (``build(config, obs_space, prior, device)``) and whether a config of it
-    uses the expert prior. ``off_policy``: a replay buffer, filled by `warmup_steps` of warm-up
-    actions before the first update."""
+    uses the expert prior, and whether its policy acts on that prior (so that acting needs the
+    run's prior.pt). ``off_policy``: a replay buffer, filled by `warmup_steps` of warm-up actions
+    before the first update."""
 
     agent_class: type
     settings: type[ConfigSection]
     build: Callable[[dict, Any, Any, Any], Any]
     uses_prior: Callable[[dict], bool]
     off_policy: bool
+    acts_on_prior: Callable[[dict], bool] = lambda config: False
+    check_run: Callable[[dict], None] = lambda config: None  # run settings outside its block it cannot honour
 
     def settings_of(self, config: dict) -> ConfigSection:
-        """The config's settings block of this family, checked (the run's seed filled in)."""
+        """The config's settings block of this family, checked (the run's seed filled in), and the
+        run settings outside it that the family cannot honour."""
+        self.check_run(config)
         return self.settings.from_dict(config[self.settings.SECTION], seed=int(config["seed"]))
 
 
@@ -50,12 +57,33 @@ def _build_ppo(config: dict, obs_space, prior, device):
                     PPOConfig.from_dict(config["ppo"], seed=int(config["seed"])), device)
 
 
+def _build_gate(config: dict, obs_space, prior, device):
+    """The untrained gate over `prior` (it follows the prior everywhere)."""
+    if prior is None:
+        raise UserInputError("gate: acts on the scenario's expert prior; build it with one")
+    cfg = GateConfig.from_dict(config["gate"], seed=int(config["seed"]))
+    features = PriorFeatures(prior)
+    q = make_gate_q(features.dim + (2 if cfg.time_aware else 0), len(cfg.options), cfg.heads, cfg.hidden)
+    max_steps = episode_steps_of(config) if cfg.time_aware else None
+    gate = Gate(features, q, list(cfg.options), cfg.hold, cfg.gamma, max_steps, cfg.override_cost)
+    return GateAgent(gate, {k: prior.spec[k] for k in prior.obs_keys})
+
+
 FAMILIES: dict[str, Family] = {
     # DGMRL, EPRL, SAC-LSTM and the ablations: SAC with a KL to the expert prior (or entropy)
-    "sac_kl": Family(SACKL, SACKLConfig, _build_sac_kl, lambda c: bool(c["sac"]["use_prior"]), off_policy=True),
+    "sac_kl": Family(SACKL, SACKLConfig, _build_sac_kl, lambda c: bool(c["sac"]["use_prior"]), off_policy=True,
+                     acts_on_prior=lambda c: bool(c["sac"]["use_prior"]) and bool(c["sac"].get("residual"))),
     # PPO, and GAIL (its discriminator: training.on_policy, when gail.enabled)
     "ppo": Family(PPOAgent, PPOConfig, _build_ppo, lambda c: False, off_policy=False),
+    # a gate over the expert prior: every gate.hold steps follow it or override it (agents.gate)
+    "gate": Family(GateAgent, GateConfig, _build_gate, lambda c: True, off_policy=True, acts_on_prior=lambda c: True,
+                   check_run=check_gate_run),
 }
+
+
+def episode_steps_of(config: dict) -> int:
+    """The step cap of a config's training episodes: env.max_steps, else the scenario's."""
+    return int(config.get("env", {}).get("max_steps") or get_scenario(config["scenario"]).max_steps)
 
 
 def family_of(config: dict) -> Family:
@@ -86,8 +114,9 @@ def obs_keys_of(config: dict) -> tuple[str, ...]:
 
 def acts_on_prior(config: dict) -> bool:
     """Whether a run's policy reads the expert prior when it acts (sac.residual: the prior's action
-    plus a learnt correction), so that loading it for acting needs the run's prior.pt."""
-    return family_of(config).uses_prior(config) and bool(config.get("sac", {}).get("residual"))
+    plus a learnt correction; a gate: the prior drives wherever it is not overridden), so that
+    loading it for acting needs the run's prior.pt."""
+    return family_of(config).acts_on_prior(config)
 
 
 def load_agent(ck: dict, device: str | torch.device = "cpu", prior=None):

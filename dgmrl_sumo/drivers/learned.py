@@ -25,7 +25,8 @@ class AgentPolicy:
         self.env_kwargs = {**env_kwargs_of(config), **decision_kwargs_of(config), "obs_keys": tuple(agent.spec)}
 
     def reset(self, seed: int) -> None:
-        pass
+        if hasattr(self.agent, "reset"):  # an agent that keeps state within an episode (the gate's held option)
+            self.agent.reset()
 
     def act(self, obs: dict[str, np.ndarray]) -> np.ndarray:
         return self.agent.act(obs, deterministic=True)

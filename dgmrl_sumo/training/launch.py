@@ -17,13 +17,15 @@ from dgmrl_sumo.core.runlock import hold_run_folder, refuse_if_held
 from dgmrl_sumo.envs.spec import decision_kwargs_of
 from dgmrl_sumo.scenarios.catalogue import get_scenario
 from dgmrl_sumo.training.base import WINDOW_SUCCESS_RATE, BaseTrainer, default_run_dir
+from dgmrl_sumo.training.gate import GateTrainer
 from dgmrl_sumo.training.off_policy import SACKLTrainer
 from dgmrl_sumo.training.on_policy import PPOTrainer
 from dgmrl_sumo.training.prior_pipeline import check_prior_settings
 from dgmrl_sumo.training.validation import SelectConfig
 
 #: the trainer of each family of agents.factory.FAMILIES (tests/project/test_method_registry.py: the same families)
-TRAINERS: dict[str, type[BaseTrainer]] = {"sac_kl": SACKLTrainer, "ppo": PPOTrainer}
+TRAINERS: dict[str, type[BaseTrainer] | type[GateTrainer]] = {"sac_kl": SACKLTrainer, "ppo": PPOTrainer,
+                                                              "gate": GateTrainer}
 
 
 def config_from_args(args) -> tuple[dict, Path]:
@@ -74,7 +76,8 @@ def refuse_finished_run(run_dir: Path) -> None:
         raise UserInputError(f"{display(run_dir)}: already holds a run (pass --resume / RESUME=1, or another --out)")
 
 
-def make_trainer(config: dict, run_dir: Path, resume: bool = False, progress: bool = True) -> BaseTrainer:
+def make_trainer(config: dict, run_dir: Path, resume: bool = False,
+                 progress: bool = True) -> BaseTrainer | GateTrainer:
     """The trainer of a config's family (TRAINERS)."""
     family_of(config)  # an unknown family is a user error, not a KeyError
     return TRAINERS[config["family"]](config, run_dir, resume=resume, progress=progress)

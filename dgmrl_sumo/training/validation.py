@@ -2,7 +2,7 @@
 
 As Stable-Baselines3's EvalCallback: every `select.every` simulation steps (and at the start and
 the end of training) the current policy drives `select.episodes` episodes of the scenario's `val`
-seed range deterministically, and best.pt keeps the policy with the highest validation success
+seed range deterministically from each of `select.starts` (reset seeds start .. start+episodes-1), and best.pt keeps the policy with the highest validation success
 (ties go to the later evaluation: more training at the same score). The test range is never
 touched. The episodes run in the trainer's own process: its libsumo session is free, the
 training envs live in worker processes.
@@ -36,6 +36,7 @@ class SelectConfig(ConfigSection):
     rule: str = "train_window"
     every: int = 5000
     episodes: int = 50
+    starts: tuple[int, ...] = (0,)
 
     def __post_init__(self) -> None:
         if self.rule not in SELECTION_RULES:
@@ -43,6 +44,14 @@ class SelectConfig(ConfigSection):
         for name in ("every", "episodes"):
             if int(getattr(self, name)) < 1:
                 raise UserInputError(f"select.{name}: must be >= 1, got {getattr(self, name)!r}")
+        starts = self.starts if isinstance(self.starts, (list, tuple)) else [self.starts]
+        if not starts or any(isinstance(s, bool) or not isinstance(s, int) or s < 0 for s in starts):
+            raise UserInputError(f"select.starts: must be a list of reset seeds >= 0, got {self.starts!r}")
+        self.starts = tuple(starts)
+
+    def seeds(self) -> list[int]:
+        """The validation reset seeds: `episodes` from each start, in order."""
+        return [start + i for start in self.starts for i in range(int(self.episodes))]
 
 
 class Validator:
@@ -76,12 +85,18 @@ class Validator:
             self._env = DrivingEnv(c["scenario"], split=VALIDATION_SPLIT, obs_keys=self.obs_keys,
                                    **env_kwargs_of(c), **decision_kwargs_of(c))
         policy = AgentPolicy(agent, self.config, source=None)
-        results = [run_episode(self._env, policy, seed) for seed in range(int(self.settings.episodes))]
+        results = [run_episode(self._env, policy, seed) for seed in self.settings.seeds()]
         summary = summarise(results)
         row = {"step": int(step), "episodes": len(results),
                **{k: round(float(summary[k]), 4) for k in EVALUATION_COLUMNS[2:]}}
         self.history.append(row)
         return row, self.best is row
+
+    def close(self) -> None:
+        """Close the validation env (a trainer that steps SUMO in this process opens its own next)."""
+        if self._env is not None:
+            self._env.close()
+            self._env = None
 
     def write(self, path) -> None:
         """evaluations.csv: one row per evaluation, rewritten atomically."""

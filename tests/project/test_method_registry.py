@@ -8,8 +8,10 @@ import pytest
 from helpers import ROOT
 
 from dgmrl_sumo.agents.factory import FAMILIES, build_agent, family_of
+from dgmrl_sumo.agents.prior import ExpertPrior, PriorConfig
 from dgmrl_sumo.core.config import available_algos, load_config
 from dgmrl_sumo.core.errors import UserInputError
+from dgmrl_sumo.models import EncoderConfig
 from dgmrl_sumo.perf.update import DEFAULT_SPACE
 from dgmrl_sumo.training.launch import TRAINERS
 
@@ -26,7 +28,11 @@ def test_every_method_builds_its_familys_agent(method):
     config = load_config(method, {"encoder": {"cnn_channels": [4], "image_dim": 8, "graph_hidden": 8,
                                               "attention_heads": 2, "lstm_hidden": 8}})
     family = family_of(config)
-    agent = build_agent(config, DEFAULT_SPACE, None, "cpu")
+    prior = None
+    if family.acts_on_prior(config):  # it cannot be built without one (a gate)
+        prior = ExpertPrior(DEFAULT_SPACE, 2, EncoderConfig(modalities="graph", graph_encoder="gcn", graph_hidden=8),
+                            PriorConfig(members=2, hidden=(8,)))
+    agent = build_agent(config, DEFAULT_SPACE, prior, "cpu")
     assert isinstance(agent, family.agent_class) and isinstance(family.settings_of(config), family.settings)
 
 

@@ -1,0 +1,139 @@
+"""The gate family's trainer (training.gate): the run folder of every family, best.pt chosen on the
+validation blocks, a killed run resuming exactly as if it had not stopped, settings a gate cannot
+honour refused before a run folder exists; and on SUMO, `train --algo prior_gate` giving a run that
+`evaluate` and `load_policy` drive like its validation did."""
+import argparse
+
+import numpy as np
+import pytest
+import torch
+from conftest import TINY
+from helpers.gate_road import RoadEnv, RoadFeatures
+
+from dgmrl_sumo.agents.common import load_checkpoint
+from dgmrl_sumo.core.config import load_config
+from dgmrl_sumo.core.errors import UserInputError
+from dgmrl_sumo.drivers.learned import load_policy
+from dgmrl_sumo.evaluation.evaluate import evaluate_run
+from dgmrl_sumo.training import gate as gate_training
+from dgmrl_sumo.training import prior_pipeline as pipeline
+from dgmrl_sumo.training import validation
+from dgmrl_sumo.training.base import LOG_COLUMNS
+from dgmrl_sumo.training.launch import config_from_args, make_trainer
+
+ROAD = ["gate.options=[follow,stop,go]", "total_steps=400", "gate.warmup_steps=60", "select.every=120",
+        "select.episodes=2", "select.starts=[0,7]", "gate.batch_size=8", "gate.buffer_size=30", "gate.n_step=2",
+        "gate.updates_per_decision=1", "gate.heads=2", "torch_threads=1", "device=cpu"]
+
+
+@pytest.fixture
+def road(monkeypatch, tmp_path):
+    """GateTrainer on RoadEnv (training and validation), its runs under tmp_path/<name>."""
+    monkeypatch.setattr(gate_training, "DrivingEnv", RoadEnv)
+    monkeypatch.setattr(validation, "DrivingEnv", RoadEnv)
+    monkeypatch.setattr(gate_training, "PriorFeatures", RoadFeatures)
+    monkeypatch.setattr(gate_training.ExpertPrior, "load", staticmethod(lambda path, device="cpu": None))
+    monkeypatch.setattr(gate_training, "episode_steps_of", lambda config: 30)
+    monkeypatch.setattr(gate_training, "ensure_prior", lambda config, **kw: (None, tmp_path / "prior.pt", {}))
+    (tmp_path / "prior.pt").write_bytes(b"a prior")
+    monkeypatch.setattr(RoadEnv, "resets", 0)
+    monkeypatch.setattr(RoadEnv, "crash_at_reset", None)
+    monkeypatch.setattr(RoadEnv, "splits", [])
+
+    def train(name: str, *extra: str, resume: bool = False):
+        from dgmrl_sumo.core.config import parse_set
+
+        run = tmp_path / name
+        config = load_config("prior_gate", parse_set([*ROAD, *extra]))
+        trainer = gate_training.GateTrainer(config, run, resume=resume, progress=False)
+        return trainer, trainer.run(), run
+
+    return train
+
+
+def run_record(run):
+    """What a run leaves: its logs (without wall times) and the weights and steps of best.pt and last.pt."""
+    rows = [line.split(",") for line in (run / "training_log.csv").read_text().splitlines()]
+    wall = rows[0].index("wall_s")
+    best, last = (load_checkpoint(run / "checkpoints" / name) for name in ("best.pt", "last.pt"))
+    return {"evaluations": (run / "evaluations.csv").read_text(), "log": [r[:wall] + r[wall + 1:] for r in rows],
+            "best_step": best["step"], "best_q": [t.tolist() for t in best["agent"]["q"].values()],
+            "last_q": [t.tolist() for t in last["agent"]["q"].values()], "updates": last["training"]["updates"]}
+
+
+def test_a_gate_run_leaves_the_run_folder_of_every_family(road):
+    trainer, result, run = road("run")
+    assert result["steps"] == trainer.counters["step"] and 400 - 30 < result["steps"] <= 400
+    assert result["updates"] > 0
+    assert (run / "training_log.csv").read_text().splitlines()[0].split(",") == LOG_COLUMNS
+    assert (run / "config.yaml").is_file() and (run / "prior.pt").read_bytes() == b"a prior"
+    assert (run / "checkpoints" / "last.json").is_file() and any((run / "tb").iterdir())
+    evaluations = (run / "evaluations.csv").read_text().splitlines()
+    steps = [int(row.split(",")[0]) for row in evaluations[1:]]
+    assert steps[0] == 0 and steps[-1] == result["steps"] and len(steps) >= 4  # the start, in between, the end
+    assert all(row.split(",")[1] == "4" for row in evaluations[1:])  # 2 episodes from each of the 2 blocks
+    rates = [float(row.split(",")[2]) for row in evaluations[1:]]
+    best = load_checkpoint(run / "checkpoints" / "best.pt")
+    assert best["step"] == max(s for s, r in zip(steps, rates) if r == max(rates))  # ties to the later
+    assert "training" not in best and best["agent"]["format"] == "dgmrl_sumo.gate/1"
+    assert "val" in RoadEnv.splits and "test" not in RoadEnv.splits
+
+
+@pytest.mark.parametrize("kill_at", [2, None])  # during the first validation; between two checkpoints
+def test_a_killed_gate_run_resumes_exactly_as_if_it_had_not_stopped(road, kill_at):
+    _, _, whole_run = road("whole")
+    whole = run_record(whole_run)
+    resets_per_run = RoadEnv.resets
+    RoadEnv.resets, RoadEnv.crash_at_reset = 0, kill_at or resets_per_run * 2 // 3
+    with pytest.raises(KeyboardInterrupt):
+        road("killed")
+    RoadEnv.crash_at_reset = None
+    run = whole_run.parent / "killed"
+    if kill_at is None:
+        assert load_checkpoint(run / "checkpoints" / "last.pt")["step"] > 0
+        _, _, resumed = road("killed", resume=True)
+    else:  # nothing checkpointed yet: a fresh start in the same folder
+        assert not (run / "checkpoints" / "last.pt").exists()
+        _, _, resumed = road("killed")
+    assert run_record(resumed) == whole
+
+
+@pytest.mark.parametrize("setting, message", [
+    ("select.rule=train_window", "select.rule: a gate chooses best.pt on validation traffic"),
+    ("env.action_repeat=5", "env.action_repeat: a gate holds its options itself"),
+    ("n_envs=2", "n_envs: a gate trains on one env"),
+    ("env.speed_bonus=0.01", "env.speed_bonus: a gate learns from the sparse reward alone"),
+    ("gate.hold=0", "gate.hold: must be an integer >= 1"),
+    ("select.starts=[-1]", "select.starts: must be a list of reset seeds >= 0"),
+])
+def test_settings_a_gate_cannot_honour_are_refused_before_a_run_folder_exists(setting, message, tmp_path):
+    args = argparse.Namespace(scenario="left_turn", algo="prior_gate", seed=0, steps=None, out=str(tmp_path / "run"),
+                              resume=False, device="cpu", config=None, set=[setting], quiet=True)
+    with pytest.raises(UserInputError, match=message):
+        config_from_args(args)
+    assert not (tmp_path / "run").exists()
+
+
+@pytest.mark.slow
+def test_train_prior_gate_on_sumo_gives_a_run_that_evaluate_drives_as_its_validation_did(tmp_path, monkeypatch):
+    monkeypatch.setattr(pipeline, "DATA_DIR", tmp_path / "data")
+    run = tmp_path / "run"
+    tiny = [s for s in TINY if not s.startswith(("sac.", "ppo.", "n_envs"))]
+    args = argparse.Namespace(scenario="left_turn", algo="prior_gate", seed=0, steps=300, out=str(run), resume=False,
+                              device="cpu", config=None, quiet=True,
+                              set=[*tiny, "env.max_steps=100", "select.every=150", "select.episodes=1",
+                                   "select.starts=[0]", "gate.warmup_steps=50", "gate.batch_size=8"])
+    config, run_dir = config_from_args(args)
+    result = make_trainer(config, run_dir, progress=False).run()
+    assert result["steps"] <= 300 and result["updates"] > 0
+    best = load_checkpoint(run / "checkpoints" / "best.pt")
+    validated = {int(r.split(",")[0]): r.split(",")[2] for r in (run / "evaluations.csv").read_text().splitlines()[1:]}
+    policy = load_policy(run=run)
+    assert policy.agent.gate.options == ["follow", "stop"]
+    # evaluate's episode on val reset seed 0 is the one best.pt was validated on
+    results, _ = evaluate_run(run, episodes=1, workers=1, progress=False, reuse=False, store_dir=tmp_path / "store",
+                              split="val")
+    assert f"{float(results[0].success):.1f}" == f"{float(validated[best['step']]):.1f}"
+    with torch.no_grad():
+        obs = {k: np.zeros(shape, dtype) for k, (shape, dtype) in policy.agent.spec.items()}
+        assert policy.act(obs).shape == (2,)

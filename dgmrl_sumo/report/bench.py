@@ -51,7 +51,9 @@ TABLE2_METHODS = {"dgmrl_gcn": "GCN", "dgmrl_gcn_gru": "GCN+GRU", "dgmrl": "STC-
 TABLE3_METHODS = {"dgmrl_concat": "Concat", "dgmrl": "Attention"}
 ABLATION_SCENARIOS = ("left_turn", "roundabout_hard")  # the paper's Tables II and III
 PRIOR_ROW = "prior"  # a scenario's committed expert prior, driving alone
-ROW_LABELS = {PRIOR_ROW: "expert prior alone", **TABLE1_METHODS}
+#: methods beside the paper's in Table I, shown where they have runs (no "make train" hint where they have none)
+OTHER_METHODS = {"prior_gate": "prior gate (not in the paper)"}
+ROW_LABELS = {PRIOR_ROW: "expert prior alone", **TABLE1_METHODS, **OTHER_METHODS}
 HEAD_TO_HEAD = (("dgmrl", "eprl"),)  # the paper's key claim, compared on the same seeds and episodes
 PAPER_DIR = EXPERIMENTS_DIR / "paper_reference"
 
@@ -103,7 +105,7 @@ def _iqm_section(rows: list[dict], overall: dict[str, dict]) -> list[str]:
               "resampling seeds within each scenario], as the `rliable` library computes them.", "",
               "| method | scenario | seeds | IQM |", "|---|---|---|---|"]
     for method, scenario, seeds, r in cells:
-        lines.append(f"| {TABLE1_METHODS.get(method, method)} | {scenario} | {seeds} | "
+        lines.append(f"| {ROW_LABELS.get(method, method)} | {scenario} | {seeds} | "
                      f"{r['iqm']:.3f} [{r['iqm_ci_low']:.2f}, {r['iqm_ci_high']:.2f}] |")
     return lines + [""]
 
@@ -133,7 +135,8 @@ def format_markdown(rows: list[dict], episodes: int, paired: list[PairedComparis
         "| method | " + " | ".join(scenarios) + " | seeds |",
         "|---|" + "---|" * (len(scenarios) + 1),
     ]
-    methods = [*BENCHMARK_DRIVERS, PRIOR_ROW, *TABLE1_METHODS]
+    others = [m for m in OTHER_METHODS if any((m, s) in by_key or (m, s) in broken for s in scenarios)]
+    methods = [*BENCHMARK_DRIVERS, PRIOR_ROW, *TABLE1_METHODS, *others]
     not_trained = []
     for m in methods:
         cells = [_fmt_rate(by_key.get((m, s)), (m, s) in broken) for s in scenarios]
@@ -150,7 +153,7 @@ def format_markdown(rows: list[dict], episodes: int, paired: list[PairedComparis
                   "p: exact two-sided McNemar test on those discordant episodes.", "",
                   "| method | scenario | episodes | wins | losses | p |", "|---|---|---|---|---|---|"]
         for c in paired:
-            lines.append(f"| {TABLE1_METHODS.get(c.method, c.method)} | {c.scenario} | {c.episodes} | "
+            lines.append(f"| {ROW_LABELS.get(c.method, c.method)} | {c.scenario} | {c.episodes} | "
                          f"{c.wins} | {c.losses} | {c.p_value:.2g} |")
         lines.append("")
     if versus:

@@ -216,3 +216,13 @@ def test_demos_round_trip_rebuilds_stacks(tmp_path):
     with pytest.raises(Exception, match="not a demonstrations file"):
         (tmp_path / "bad.npz").write_bytes(b"garbage")
         load_demos(tmp_path / "bad.npz")
+
+
+def test_a_method_beside_the_papers_gets_a_table_row_only_where_it_has_runs():
+    episodes = [EpisodeResult(seed=i, traffic_seed=1000 + i, success=i < 3, collision=i >= 3, timeout=False, ret=0.0,
+                              length=10, time_to_goal_s=1.0) for i in range(4)]
+    assert "prior gate" not in format_markdown([], 4)
+    md = format_markdown([aggregate("prior_gate", "left_turn", [episodes])], 4)
+    table1 = md.split("## Table I")[1].split("##")[0]
+    assert "| prior gate (not in the paper) | 0.750 [" in table1
+    assert "ALGO=prior_gate" not in md  # no hint to train it where it has no run

@@ -1,0 +1,23 @@
+# The gate over the expert prior (prior_gate, docs/training.md) on every scenario, three seeds: 12 runs
+# of 50,000 simulation steps, each about 30-45 min beside another run on a 2-core CPU (4-5 h in all
+# with PARALLEL=2). Every run is evaluated on the 200 held-out test episodes of its best.pt, which
+# was chosen on validation traffic.
+#   make campaign CAMPAIGN=gate PARALLEL=2     (or: python -m dgmrl_sumo campaign run gate --parallel 2)
+# Keys as in paper.yaml.
+description: prior_gate, 3 seeds on every scenario (50k steps)
+storage: runs/campaigns/gate
+committed: checkpoints
+steps: 50000
+eval_episodes: 200
+device: cpu                     # the gate's networks are small; its time is SUMO's
+resources:
+  cpus: 1
+  gpus: 0
+  memory_gb: 2
+retries: 3
+set: {}
+overrides: {}
+grid:
+  - methods: [prior_gate]
+    scenarios: [left_turn, roundabout_easy, roundabout_medium, roundabout_hard]
+    seeds: [0, 1, 2]

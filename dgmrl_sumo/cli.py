@@ -9,6 +9,7 @@ from importlib.metadata import PackageNotFoundError, version
 from dgmrl_sumo import __version__
 from dgmrl_sumo.core.config import available_algos
 from dgmrl_sumo.core.errors import UserInputError, WorkerFailed
+from dgmrl_sumo.core.paths import EXPERIMENTS_DIR
 from dgmrl_sumo.drivers.reference import REFERENCE_DRIVERS
 from dgmrl_sumo.scenarios.catalogue import scenario_names
 
@@ -214,7 +215,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = command("campaign", "a grid of runs from one campaign file: run, status, export")
     steps = p.add_subparsers(dest="campaign_command", required=True, parser_class=_Parser, metavar="STEP")
-    file_help = "a campaign yaml, or the name of one in experiments/campaigns/ (cpu, paper)"
+    named = ", ".join(sorted(p.stem for p in (EXPERIMENTS_DIR / "campaigns").glob("*.yaml")))
+    file_help = f"a campaign yaml, or the name of one in experiments/campaigns/ ({named})"
     storage_help = "where the run folders are (default: the file's storage, runs/campaigns/<name>)"
     only_help = ("only the runs whose name (scenario/method/seed<k>) matches this shell pattern, "
                  "e.g. 'roundabout_hard/*/*'; repeatable")

@@ -1,5 +1,5 @@
-"""A fake road for whole gate training runs (tests of training.gate and of
-experiments/scripts/gate_prior.py): no SUMO, episodes of at most 30 steps."""
+"""A fake road for whole gate training runs (tests of training.gate): no SUMO, episodes of at most
+30 steps, and the prior's features on it."""
 from types import SimpleNamespace
 
 import numpy as np

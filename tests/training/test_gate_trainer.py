@@ -3,6 +3,7 @@ validation blocks, a killed run resuming exactly as if it had not stopped, setti
 honour refused before a run folder exists; and on SUMO, `train --algo prior_gate` giving a run that
 `evaluate` and `load_policy` drive like its validation did."""
 import argparse
+import importlib.util
 
 import numpy as np
 import pytest
@@ -13,6 +14,7 @@ from helpers.gate_road import RoadEnv, RoadFeatures
 from dgmrl_sumo.agents.common import load_checkpoint
 from dgmrl_sumo.core.config import load_config
 from dgmrl_sumo.core.errors import UserInputError
+from dgmrl_sumo.core.paths import PROJECT_ROOT
 from dgmrl_sumo.drivers.learned import load_policy
 from dgmrl_sumo.evaluation.evaluate import evaluate_run
 from dgmrl_sumo.training import gate as gate_training
@@ -137,3 +139,9 @@ def test_train_prior_gate_on_sumo_gives_a_run_that_evaluate_drives_as_its_valida
     with torch.no_grad():
         obs = {k: np.zeros(shape, dtype) for k, (shape, dtype) in policy.agent.spec.items()}
         assert policy.act(obs).shape == (2,)
+    script = importlib.util.spec_from_file_location("gate_prior", PROJECT_ROOT / "experiments" / "scripts" / "gate_prior.py")
+    gate_prior = importlib.util.module_from_spec(script)
+    script.loader.exec_module(gate_prior)
+    gate, info = gate_prior.load_gate(str(run))  # the screening tool reads the run as it is
+    assert info == {"scenario": "left_turn", "best_sim_steps": best["step"], "prior": run / "prior.pt"}
+    assert gate.options == policy.agent.gate.options and gate.hold == policy.agent.gate.hold

@@ -47,7 +47,10 @@ def write_state(run_dir: Path, **fields) -> dict:
 
 
 def is_trained(run_dir: Path, steps: int) -> bool:
-    return int(read_state(run_dir).get("trained_steps", 0)) >= steps
+    """Trained to `steps`, or as far as a run can go on that budget (a gate starts no episode that
+    could run past it, so it may stop short of it: its trainer says `finished`)."""
+    state = read_state(run_dir)
+    return int(state.get("trained_steps", 0)) >= steps or state.get("finished_budget") == steps
 
 
 def _clear_stale(run_dir: Path) -> None:
@@ -105,6 +108,7 @@ def run_one(spec: RunSpec, torch_threads: int) -> dict:
             if not is_trained(spec.run_dir, spec.steps):
                 summary = train(spec, torch_threads)
                 write_state(spec.run_dir, state="trained", trained_steps=summary["steps"],
+                            finished_budget=spec.steps if summary.get("finished") else None,
                             wall_s=round(summary["wall_s"], 1))
             results = evaluation(spec.run_dir, spec.eval_episodes) or evaluate(spec, workers=max(1, torch_threads))
             success = sum(r.success for r in results) / len(results)

@@ -208,7 +208,8 @@ class GateTrainer:
                           max_steps=self.max_episode, **env_kwargs_of(self.config))
 
     def run(self, total_steps: int | None = None) -> dict[str, Any]:
-        """Train to total_steps (default: the config's), then close; a summary dict."""
+        """Train to total_steps (default: the config's), then close; a summary dict (`finished`: no
+        further episode fits in the budget, which the last one may leave a few hundred steps short of)."""
         self.t0 = time.perf_counter()
         self._setup()
         self.t0 -= self.counters["wall_s"]
@@ -236,4 +237,5 @@ class GateTrainer:
             self.writer.close()
         rate = float(np.mean([s for _, s in self.recent])) if self.recent else float("nan")
         return {"run_dir": str(self.run_dir), "steps": c["step"], "episodes": c["episodes"],
-                WINDOW_SUCCESS_RATE: rate, "updates": c["updates"], "wall_s": self._wall_s()}
+                WINDOW_SUCCESS_RATE: rate, "updates": c["updates"], "wall_s": self._wall_s(),
+                "finished": c["step"] + self.max_episode > total}  # no episode fits in what is left

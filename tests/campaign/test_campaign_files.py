@@ -6,6 +6,7 @@ import yaml
 
 import dgmrl_sumo.campaign.runner as runner
 from dgmrl_sumo.campaign.spec import CAMPAIGNS_DIR, load_campaign
+from dgmrl_sumo.campaign.worker import is_trained, write_state
 from dgmrl_sumo.cli import main
 
 
@@ -50,3 +51,10 @@ def test_the_header_names_the_threads_a_file_sets(tmp_path, monkeypatch, capsys)
     assert runner.run_campaign(campaign, parallel=1) == 1
     header = capsys.readouterr().out.splitlines()[0]
     assert "(torch_threads 7)" in header and threads == [7, 7], header
+
+
+def test_a_run_that_spent_its_budget_short_of_the_steps_counts_as_trained_for_that_budget_only(tmp_path):
+    write_state(tmp_path, trained_steps=49_700, finished_budget=50_000)  # a gate: no episode fitted in the last 300
+    assert is_trained(tmp_path, 50_000) and not is_trained(tmp_path, 60_000)
+    write_state(tmp_path, trained_steps=49_700, finished_budget=None)
+    assert not is_trained(tmp_path, 50_000) and is_trained(tmp_path, 49_000)

@@ -66,7 +66,7 @@ def run_record(run):
 def test_a_gate_run_leaves_the_run_folder_of_every_family(road):
     trainer, result, run = road("run")
     assert result["steps"] == trainer.counters["step"] and 400 - 30 < result["steps"] <= 400
-    assert result["updates"] > 0
+    assert result["updates"] > 0 and result["finished"]
     assert (run / "training_log.csv").read_text().splitlines()[0].split(",") == LOG_COLUMNS
     assert (run / "config.yaml").is_file() and (run / "prior.pt").read_bytes() == b"a prior"
     assert (run / "checkpoints" / "last.json").is_file() and any((run / "tb").iterdir())

@@ -68,7 +68,7 @@ class GateTrainer:
         self.max_episode = episode_steps_of(config)
 
     # --- set-up -------------------------------------------------------------------------------
-    def _prior(self) -> ExpertPrior:
+    def _prior_file(self) -> Path:
         """The run's prior.pt: on a fresh start the scenario's prior (committed, cached or fitted) copied in."""
         run_prior = self.run_dir / "prior.pt"
         if not run_prior.is_file():
@@ -81,7 +81,7 @@ class GateTrainer:
         torch.set_num_threads(int(c["torch_threads"]))
         self.run_dir.mkdir(parents=True, exist_ok=True)
         self.ckpt_dir.mkdir(exist_ok=True)
-        run_prior = self._prior()
+        run_prior = self._prior_file()
         seed_everything(c["seed"])  # then the prior's and the gate's networks, in that order, as every run of this seed
         features = PriorFeatures(ExpertPrior.load(run_prior, device=self.device))
         max_steps = self.max_episode if g.time_aware else None

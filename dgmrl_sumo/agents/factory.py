@@ -13,7 +13,7 @@ from typing import Any
 
 import torch
 
-from dgmrl_sumo.agents.gate import Gate, GateAgent, GateConfig, PriorFeatures, check_gate_run, make_gate_q
+from dgmrl_sumo.agents.gate import GateAgent, GateConfig, check_gate_run
 from dgmrl_sumo.agents.ppo import PPOAgent, PPOConfig
 from dgmrl_sumo.agents.sac_kl import SACKL, SACKLConfig
 from dgmrl_sumo.core.config_section import ConfigSection
@@ -62,11 +62,7 @@ def _build_gate(config: dict, obs_space, prior, device):
     if prior is None:
         raise UserInputError("gate: acts on the scenario's expert prior; build it with one")
     cfg = GateConfig.from_dict(config["gate"], seed=int(config["seed"]))
-    features = PriorFeatures(prior)
-    q = make_gate_q(features.dim + (2 if cfg.time_aware else 0), len(cfg.options), cfg.heads, cfg.hidden)
-    max_steps = episode_steps_of(config) if cfg.time_aware else None
-    gate = Gate(features, q, list(cfg.options), cfg.hold, cfg.gamma, max_steps, cfg.override_cost)
-    return GateAgent(gate, {k: prior.spec[k] for k in prior.obs_keys})
+    return GateAgent.over(prior, cfg, episode_steps_of(config))
 
 
 FAMILIES: dict[str, Family] = {

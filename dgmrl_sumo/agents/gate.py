@@ -180,7 +180,6 @@ class Gate:
                  gamma: float, max_steps: int | None = None, override_cost: float = 0.0) -> None:
         self.features, self.q, self.options, self.hold, self.gamma = features, q, list(options), hold, gamma
         self.max_steps, self.override_cost = max_steps, override_cost
-        self.episode_return = 0.0
 
     @property
     def in_dim(self) -> int:
@@ -199,37 +198,38 @@ class Gate:
             return int(torch.argmax(self.q(torch.from_numpy(feat)[None]), dim=-1))
 
     def run_option(self, env, obs, prior_action: np.ndarray, option: int):
-        """Hold `option` for up to `hold` steps: (obs, prior_action, feat, discounted reward, steps, terminated,
-        truncated, info), with the prior's action and the features of the state the option ends in;
-        the env's undiscounted reward of those steps is added to `self.episode_return`."""
-        name, ret, feat = self.options[option], 0.0, None
+        """Hold `option` for up to `hold` steps: (obs, prior_action, feat, discounted reward, undiscounted
+        reward, steps, terminated, truncated, info), with the prior's action and the features of the
+        state the option ends in."""
+        name, ret, total, feat = self.options[option], 0.0, 0.0, None
         for k in range(self.hold):
             action = prior_action if name == "follow" else OPTION_ACTIONS[name]
             obs, reward, terminated, truncated, info = env.step(action)
             ret += self.gamma ** k * float(reward)
-            self.episode_return += float(reward)
+            total += float(reward)
             if terminated:
-                return obs, None, None, ret, k + 1, True, False, info
+                return obs, None, None, ret, total, k + 1, True, False, info
             if truncated:  # a timeout bootstraps from the state it stopped in
-                return obs, None, self.features(obs)[1], ret, k + 1, False, True, info
+                return obs, None, self.features(obs)[1], ret, total, k + 1, False, True, info
             if name == "follow" or k == self.hold - 1:
                 prior_action, feat = self.features(obs)
-        return obs, prior_action, feat, ret, self.hold, False, False, info
+        return obs, prior_action, feat, ret, total, self.hold, False, False, info
 
     def episode(self, env, seed: int, epsilon: float = 0.0, rng: np.random.Generator | None = None,
                 record: list | None = None, on_decision=None) -> dict:
         """One episode; with `record`, appends (feat, option, reward, steps, terminated, next_feat) per decision;
         `on_decision(steps, option_name, env)` is called after each decision's option has run."""
         rng = rng or np.random.default_rng(0)
-        self.episode_return = 0.0
         obs, _ = env.reset(seed=seed)
         prior_action, feat = self.features(obs)
         feat = self.with_time(feat, 0, 0)
         decisions = overrides = steps = override_run = 0
+        episode_return = 0.0
         while True:
             option = self.choose(feat, epsilon, rng)
-            obs, next_action, next_feat, ret, n, terminated, truncated, info = self.run_option(env, obs, prior_action,
-                                                                                              option)
+            obs, next_action, next_feat, ret, total, n, terminated, truncated, info = self.run_option(
+                env, obs, prior_action, option)
+            episode_return += total
             decisions += 1
             overrides += option != 0
             override_run = override_run + 1 if option != 0 else 0
@@ -245,8 +245,21 @@ class Gate:
             if terminated or truncated:
                 return {"seed": seed, "success": bool(info.get("is_success")), "collision": bool(info.get("collision")),
                         "timeout": bool(truncated and not terminated), "steps": steps, "decisions": decisions,
-                        "overrides": overrides, "return": self.episode_return}
+                        "overrides": overrides, "return": episode_return}
             prior_action, feat = next_action, next_feat
+
+
+def build_gate(prior: ExpertPrior, cfg: GateConfig, max_steps: int | None = None,
+               q_state: Mapping[str, Any] | None = None) -> Gate:
+    """The gate of `cfg` over `prior` (`max_steps`: the episode length a time-aware gate's clock
+    counts down); untrained (it follows the prior everywhere), or with the weights `q_state`."""
+    features = PriorFeatures(prior)
+    q = make_gate_q(features.dim + (2 if cfg.time_aware else 0), len(cfg.options), cfg.heads, cfg.hidden)
+    if q_state is not None:
+        q.load_state_dict(q_state)
+        q.eval()
+    return Gate(features, q, list(cfg.options), cfg.hold, cfg.gamma, max_steps if cfg.time_aware else None,
+                cfg.override_cost)
 
 
 class GateAgent:
@@ -258,6 +271,12 @@ class GateAgent:
         self.gate = gate
         self.spec = dict(spec)  # the observation keys it reads (AgentPolicy has the env build only these)
         self.reset()
+
+    @classmethod
+    def over(cls, prior: ExpertPrior, cfg: GateConfig, max_steps: int | None = None,
+             q_state: Mapping[str, Any] | None = None) -> GateAgent:
+        """The agent of :func:`build_gate`, reading the prior's observation keys."""
+        return cls(build_gate(prior, cfg, max_steps, q_state), {k: prior.spec[k] for k in prior.obs_keys})
 
     def reset(self, seed: int | None = None) -> None:
         self.steps = self.override_run = self.decisions = self.overrides = 0
@@ -312,11 +331,7 @@ class GateAgent:
         max_steps = sd.get("max_steps")
         if cfg.time_aware and not max_steps:
             raise UserInputError("checkpoint: a time-aware gate's state lacks the episode length its clock counts")
-        features = PriorFeatures(prior.to_device(device))
-        q = make_gate_q(features.dim + (2 if cfg.time_aware else 0), len(cfg.options), cfg.heads, cfg.hidden)
-        q.load_state_dict(sd["q"])
-        gate = Gate(features, q.eval(), list(cfg.options), cfg.hold, cfg.gamma, max_steps if cfg.time_aware else None)
-        return cls(gate, {k: prior.spec[k] for k in prior.obs_keys})
+        return cls.over(prior.to_device(device), cfg, max_steps, sd["q"])
 
 
 class NStepReplay:

@@ -25,14 +25,10 @@ import torch
 from tqdm import tqdm
 
 from dgmrl_sumo.agents.common import atomic_torch_save, load_checkpoint
-from dgmrl_sumo.agents.factory import episode_steps_of, obs_keys_of
+from dgmrl_sumo.agents.factory import episode_steps_of, family_of, obs_keys_of
 from dgmrl_sumo.agents.gate import (
-    Gate,
     GateAgent,
-    GateConfig,
     NStepReplay,
-    PriorFeatures,
-    check_gate_run,
     make_gate_q,
     update,
 )
@@ -61,8 +57,7 @@ class GateTrainer:
     def __init__(self, config: dict, run_dir: Path, resume: bool = False, progress: bool = True) -> None:
         self.config, self.run_dir, self.resume, self.progress = config, Path(run_dir), resume, progress
         self.ckpt_dir = self.run_dir / "checkpoints"
-        check_gate_run(config)
-        self.cfg = GateConfig.from_dict(config["gate"], seed=int(config["seed"]))
+        self.cfg = family_of(config).settings_of(config)  # the gate: block, and the run settings it cannot honour
         self.log_cfg = LogConfig.from_dict(config["log"])
         self.device = resolve_device(config["device"])
         self.max_episode = episode_steps_of(config)
@@ -83,15 +78,13 @@ class GateTrainer:
         self.ckpt_dir.mkdir(exist_ok=True)
         run_prior = self._prior_file()
         seed_everything(c["seed"])  # then the prior's and the gate's networks, in that order, as every run of this seed
-        features = PriorFeatures(ExpertPrior.load(run_prior, device=self.device))
-        max_steps = self.max_episode if g.time_aware else None
-        in_dim = features.dim + (2 if g.time_aware else 0)
-        self.q, self.target = (make_gate_q(in_dim, len(g.options), g.heads, g.hidden) for _ in range(2))
+        prior = ExpertPrior.load(run_prior, device=self.device)
+        self.agent = GateAgent.over(prior, g, self.max_episode)
+        self.gate, self.q = self.agent.gate, self.agent.gate.q
+        self.target = make_gate_q(self.gate.in_dim, len(g.options), g.heads, g.hidden)
         self.target.load_state_dict(self.q.state_dict())
         self.opt = torch.optim.Adam(self.q.parameters(), lr=g.lr)
-        self.gate = Gate(features, self.q, list(g.options), g.hold, g.gamma, max_steps, g.override_cost)
-        self.agent = GateAgent(self.gate, {k: features.prior.spec[k] for k in features.prior.obs_keys})
-        self.replay = NStepReplay(g.buffer_size, in_dim, g.gamma, g.n_step)
+        self.replay = NStepReplay(g.buffer_size, self.gate.in_dim, g.gamma, g.n_step)
         self.rng = np.random.default_rng(c["seed"])
         self.select = SelectConfig.from_dict(c.get("select"))
         self.validator = Validator(c, obs_keys_of(c), self.select)

@@ -2,8 +2,9 @@
 
 As Stable-Baselines3's EvalCallback: every `select.every` simulation steps (and at the start and
 the end of training) the current policy drives `select.episodes` episodes of the scenario's `val`
-seed range deterministically from each of `select.starts` (reset seeds start .. start+episodes-1), and best.pt keeps the policy with the highest validation success
-(ties go to the later evaluation: more training at the same score). The test range is never
+seed range deterministically from each of `select.starts` (reset seeds start .. start+episodes-1),
+and best.pt keeps the policy with the highest validation success (ties go to the later
+evaluation: more training at the same score). The test range is never
 touched. The episodes run in the trainer's own process: its libsumo session is free, the
 training envs live in worker processes.
 """

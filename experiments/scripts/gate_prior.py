@@ -33,7 +33,7 @@ import numpy as np
 import torch
 
 from dgmrl_sumo.agents.common import load_checkpoint
-from dgmrl_sumo.agents.gate import Gate, GateAgent, PriorFeatures, make_gate_q
+from dgmrl_sumo.agents.gate import Gate, GateAgent, GateConfig, build_gate
 from dgmrl_sumo.agents.prior import ExpertPrior
 from dgmrl_sumo.core.errors import UserInputError, run_script
 from dgmrl_sumo.core.paths import CHECKPOINTS_DIR
@@ -84,12 +84,9 @@ def load_gate(run: str, weights: str | None = None) -> tuple[Gate, dict]:
     prior = prior_path(cfg)
     if not prior.is_file():
         raise UserInputError(f"{prior}: no such prior for {cfg['scenario']}")
-    features = PriorFeatures(ExpertPrior.load(prior))
-    time_aware = cfg.get("time_aware", False)
-    q = make_gate_q(features.dim + (2 if time_aware else 0), len(cfg["options"]), cfg.get("heads", 1))
-    q.load_state_dict(ck["q"])
-    max_steps = load_catalogue()[cfg["scenario"]].max_steps if time_aware else None
-    gate = Gate(features, q.eval(), cfg["options"], cfg["hold"], cfg["gamma"], max_steps)
+    settings = GateConfig(options=tuple(cfg["options"]), hold=cfg["hold"], heads=cfg.get("heads", 1),
+                          gamma=cfg["gamma"], time_aware=cfg.get("time_aware", False))
+    gate = build_gate(ExpertPrior.load(prior), settings, load_catalogue()[cfg["scenario"]].max_steps, ck["q"])
     return gate, {"scenario": cfg["scenario"], "best_sim_steps": ck["sim_steps"], "prior": prior}
 
 

@@ -11,6 +11,7 @@ import torch
 from conftest import TINY
 from helpers.gate_road import RoadEnv, RoadFeatures
 
+from dgmrl_sumo.agents import gate as gate_agents
 from dgmrl_sumo.agents.common import load_checkpoint
 from dgmrl_sumo.core.config import load_config
 from dgmrl_sumo.core.errors import UserInputError
@@ -33,8 +34,8 @@ def road(monkeypatch, tmp_path):
     """GateTrainer on RoadEnv (training and validation), its runs under tmp_path/<name>."""
     monkeypatch.setattr(gate_training, "DrivingEnv", RoadEnv)
     monkeypatch.setattr(validation, "DrivingEnv", RoadEnv)
-    monkeypatch.setattr(gate_training, "PriorFeatures", RoadFeatures)
-    monkeypatch.setattr(gate_training.ExpertPrior, "load", staticmethod(lambda path, device="cpu": None))
+    monkeypatch.setattr(gate_agents, "PriorFeatures", RoadFeatures)
+    monkeypatch.setattr(gate_training.ExpertPrior, "load", staticmethod(lambda path, device="cpu": RoadFeatures.prior))
     monkeypatch.setattr(gate_training, "episode_steps_of", lambda config: 30)
     monkeypatch.setattr(gate_training, "ensure_prior", lambda config, **kw: (None, tmp_path / "prior.pt", {}))
     (tmp_path / "prior.pt").write_bytes(b"a prior")

@@ -71,7 +71,7 @@ demos: install
 	$(PY) -m dgmrl_sumo demos --scenario $(SCEN)
 
 prior: install
-	$(PY) -m dgmrl_sumo prior --scenario $(SCEN)
+	$(PY) -m dgmrl_sumo prior --scenario $(SCEN) --algo $(ALGO)
 
 bench: install
 	$(PY) -m dgmrl_sumo bench --episodes $(EPISODES) $(BENCH_CAMPAIGN)

@@ -50,11 +50,20 @@ def export_run(run: str | Path, out: str | Path, checkpoint: str = "best.pt") ->
 
 
 def _link_shared_prior(out: Path) -> None:
-    """Make out/prior.pt a relative link to an identical prior.pt two folders up: the committed runs
-    of a scenario (checkpoints/<scenario>/<method>/seed<k>) then share checkpoints/<scenario>/prior.pt
-    instead of holding a 12 MB copy each."""
-    prior, shared = out / "prior.pt", out.parent.parent / "prior.pt"
-    if (prior.is_file() and not prior.is_symlink() and shared.is_file()
-            and not shared.samefile(prior) and filecmp.cmp(prior, shared, shallow=False)):
-        prior.unlink()
-        prior.symlink_to(Path("..") / ".." / "prior.pt")
+    """Make out/prior.pt a relative link to an identical prior.pt one or two folders up: the committed
+    runs of a scenario (checkpoints/<scenario>/<method>/seed<k>) share checkpoints/<scenario>/prior.pt,
+    or, for a method with a prior of its own (e.g. dgmrl_gate's), checkpoints/<scenario>/<method>/prior.pt,
+    instead of holding a copy of 5-15 MB each. The first run of such a method exported into the
+    committed layout (a scenario folder holding prior.pt) moves its prior up to the method folder."""
+    prior = out / "prior.pt"
+    if not prior.is_file() or prior.is_symlink():
+        return
+    scenario_prior, method_prior = out.parent.parent / "prior.pt", out.parent / "prior.pt"
+    for shared, link in ((scenario_prior, Path("..") / ".." / "prior.pt"), (method_prior, Path("..") / "prior.pt")):
+        if shared.is_file() and not shared.samefile(prior) and filecmp.cmp(prior, shared, shallow=False):
+            prior.unlink()
+            prior.symlink_to(link)
+            return
+    if scenario_prior.is_file() and not method_prior.exists():
+        prior.rename(method_prior)
+        prior.symlink_to(Path("..") / "prior.pt")

@@ -143,11 +143,33 @@ def method_file(algo: str) -> Path:
     return path
 
 
-def load_config(algo: str, overrides: dict | None = None, config_file: str | Path | None = None) -> dict:
-    """The fully resolved config of a method: defaults < method file < config_file < overrides."""
-    config = _load_yaml_mapping(DEFAULTS_FILE)
+def method_chain(algo: str) -> list[tuple[Path, dict]]:
+    """(file, settings) of a method and of the methods it `extends:`, the base first: a method file
+    may start from another's settings (`extends: prior_gate`) and change a few."""
     path = method_file(algo)
-    config = merge(config, _load_yaml_mapping(path), display(path))
+    chain: list[tuple[Path, dict]] = []
+    seen = [algo]
+    while True:
+        settings = _load_yaml_mapping(path)
+        base = settings.pop("extends", None)
+        chain.append((path, settings))
+        if base is None:
+            return chain[::-1]
+        if not isinstance(base, str) or base in RESERVED_FILES or not (EXPERIMENTS_DIR / f"{base}.yaml").is_file():
+            raise UserInputError(f"{display(path)}: extends: {base!r} is not a method "
+                                 f"(choose from {', '.join(available_algos())})")
+        if base in seen:
+            raise UserInputError(f"{display(path)}: extends: {' -> '.join([*seen, base])} is a cycle")
+        seen.append(base)
+        path = EXPERIMENTS_DIR / f"{base}.yaml"
+
+
+def load_config(algo: str, overrides: dict | None = None, config_file: str | Path | None = None) -> dict:
+    """The fully resolved config of a method: defaults < the files it extends < method file < config_file
+    < overrides."""
+    config = _load_yaml_mapping(DEFAULTS_FILE)
+    for path, settings in method_chain(algo):
+        config = merge(config, settings, display(path))
     if config_file is not None:
         extra = Path(config_file)
         config = merge(config, _load_yaml_mapping(extra), display(extra))

@@ -104,12 +104,19 @@ def paired_with_baseline(method: str, scenario: str, per_seed: list[list[Episode
     return PairedComparison(method, scenario, len(pairs), wins, losses, mcnemar_exact_p(wins, losses))
 
 
+def paired_seeds(method: str, scenario: str, runs: dict[str, list[EpisodeResult]],
+                 baseline_runs: dict[str, list[EpisodeResult]]) -> dict[str, PairedComparison]:
+    """{seed folder: that seed of `runs` paired with the baseline's seed of the same name}, for the
+    seeds both have."""
+    return {s: paired_with_baseline(method, scenario, [runs[s]], baseline_runs[s])
+            for s in sorted(set(runs) & set(baseline_runs))}
+
+
 def paired_runs(method: str, scenario: str, runs: dict[str, list[EpisodeResult]],
                 baseline_runs: dict[str, list[EpisodeResult]]) -> PairedComparison:
     """Two trained methods on the same episodes: each seed folder of `runs` paired with the
     baseline's folder of the same name (seed k with seed k), episode by episode seed, counts summed."""
-    common = sorted(set(runs) & set(baseline_runs))
-    parts = [paired_with_baseline(method, scenario, [runs[s]], baseline_runs[s]) for s in common]
+    parts = list(paired_seeds(method, scenario, runs, baseline_runs).values())
     wins, losses = sum(c.wins for c in parts), sum(c.losses for c in parts)
     return PairedComparison(method, scenario, sum(c.episodes for c in parts), wins, losses,
                             mcnemar_exact_p(wins, losses))

@@ -39,6 +39,7 @@ from dgmrl_sumo.evaluation.stats import (
     aggregate,
     iqm_of_seeds,
     paired_runs,
+    paired_seeds,
     paired_with_baseline,
 )
 from dgmrl_sumo.rollout.episodes import EpisodeResult, iter_episodes
@@ -52,9 +53,10 @@ TABLE3_METHODS = {"dgmrl_concat": "Concat", "dgmrl": "Attention"}
 ABLATION_SCENARIOS = ("left_turn", "roundabout_hard")  # the paper's Tables II and III
 PRIOR_ROW = "prior"  # a scenario's committed expert prior, driving alone
 #: methods beside the paper's in Table I, shown where they have runs (no "make train" hint where they have none)
-OTHER_METHODS = {"prior_gate": "prior gate (not in the paper)"}
+OTHER_METHODS = {"dgmrl_gate": "DGMRL, gate recipe (not in the paper)", "eprl_gate": "EPRL, gate recipe (not in the paper)",
+                 "prior_gate": "prior gate (not in the paper)"}
 ROW_LABELS = {PRIOR_ROW: "expert prior alone", **TABLE1_METHODS, **OTHER_METHODS}
-HEAD_TO_HEAD = (("dgmrl", "eprl"),)  # the paper's key claim, compared on the same seeds and episodes
+HEAD_TO_HEAD = (("dgmrl", "eprl"), ("dgmrl_gate", "eprl_gate"))  # the paper's key claim, on the same seeds and episodes
 PAPER_DIR = EXPERIMENTS_DIR / "paper_reference"
 
 
@@ -112,7 +114,7 @@ def _iqm_section(rows: list[dict], overall: dict[str, dict]) -> list[str]:
 
 def format_markdown(rows: list[dict], episodes: int, paired: list[PairedComparison] | None = None, *,
                     overall: dict[str, dict] | None = None, skipped: list[str] | None = None,
-                    versus: list[PairedComparison] | None = None,
+                    versus: list[tuple[str, PairedComparison, dict[str, PairedComparison]]] | None = None,
                     vs_prior: list[tuple[PairedComparison, float, float]] | None = None,
                     csv_path: Path | None = None, broken: set[tuple[str, str]] | None = None) -> str:
     """bench.md: our tables (with reference drivers and not-trained rows), the paired comparisons
@@ -158,10 +160,15 @@ def format_markdown(rows: list[dict], episodes: int, paired: list[PairedComparis
         lines.append("")
     if versus:
         lines += ["## DGMRL against EPRL (same seeds, same test episodes)", "",
-                  "Seed k of DGMRL paired with seed k of EPRL, episode by episode. wins: episodes DGMRL succeeds "
+                  "Seed k of DGMRL paired with seed k of EPRL, episode by episode (under the paper's recipe and "
+                  "under the gate recipe), pooled over the seeds and per seed. wins: episodes DGMRL succeeds "
                   "in and EPRL fails; losses: the reverse; p: exact two-sided McNemar test.", "",
-                  "| scenario | episodes | wins | losses | p |", "|---|---|---|---|---|"]
-        lines += [f"| {c.scenario} | {c.episodes} | {c.wins} | {c.losses} | {c.p_value:.2g} |" for c in versus]
+                  "| methods | scenario | seeds | episodes | wins | losses | p |", "|---|---|---|---|---|---|---|"]
+        for baseline, pooled, per_seed in versus:
+            pair = f"{ROW_LABELS.get(pooled.method, pooled.method)} vs {ROW_LABELS.get(baseline, baseline)}"
+            for seeds, c in (("pooled", pooled), *per_seed.items()):
+                lines.append(f"| {pair} | {c.scenario} | {seeds} | {c.episodes} | {c.wins} | {c.losses} | "
+                             f"{c.p_value:.2g} |")
         lines.append("")
     if vs_prior:
         lines += ["## Against its own prior (same seeds, same test episodes)", "",
@@ -273,7 +280,8 @@ def run_bench(episodes: int = 200, workers: int = 2, roots: list[Path] | None = 
             overall[method] = {**iqm_of_seeds(tasks), "scenarios": len(tasks), "seeds": sum(map(len, tasks))}
     paired = [paired_with_baseline(m, s, runs, reference[("constant_speed", s)])
               for (m, s), runs in per_seed.items() if ("constant_speed", s) in reference]
-    versus = [paired_runs(method, s, groups[(method, s)], groups[(baseline, s)])
+    versus = [(baseline, paired_runs(method, s, groups[(method, s)], groups[(baseline, s)]),
+               paired_seeds(method, s, groups[(method, s)], groups[(baseline, s)]))
               for method, baseline in HEAD_TO_HEAD for s in scenario_names()
               if (method, s) in groups and (baseline, s) in groups]
     vs_prior = [(paired_runs(m, s, groups[(m, s)], priors),

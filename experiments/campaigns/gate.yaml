@@ -1,10 +1,11 @@
-# The gate over the expert prior (prior_gate, docs/training.md) on every scenario, three seeds: 12 runs
-# of 50,000 simulation steps, each about 30-45 min beside another run on a 2-core CPU (4-5 h in all
-# with PARALLEL=2). Every run is evaluated on the 200 held-out test episodes of its best.pt, which
-# was chosen on validation traffic.
+# DGMRL and EPRL under the gate recipe (dgmrl_gate, eprl_gate: the gate over a prior of each method's
+# encoder, docs/training.md) on every scenario, three seeds: 24 runs of 50,000 simulation steps, each
+# about 35-50 min beside another run on a 2-core CPU (8-10 h in all with PARALLEL=2; resumable).
+# prior_gate (the gate over the shared prior) is left out: `make train ALGO=prior_gate`. Every run is
+# evaluated on the 200 held-out test episodes of its best.pt, which was chosen on validation traffic.
 #   make campaign CAMPAIGN=gate PARALLEL=2     (or: python -m dgmrl_sumo campaign run gate --parallel 2)
 # Keys as in paper.yaml.
-description: prior_gate, 3 seeds on every scenario (50k steps)
+description: dgmrl_gate and eprl_gate, 3 seeds on every scenario (50k steps)
 storage: runs/campaigns/gate
 committed: checkpoints
 steps: 50000
@@ -18,6 +19,6 @@ retries: 3
 set: {}
 overrides: {}
 grid:
-  - methods: [prior_gate]
+  - methods: [dgmrl_gate, eprl_gate]
     scenarios: [left_turn, roundabout_easy, roundabout_medium, roundabout_hard]
     seeds: [0, 1, 2]

@@ -126,20 +126,26 @@ def test_paired_comparison_matches_episodes_by_seed(tmp_path, monkeypatch):
     assert "| DGMRL | left_turn | 6 | 3 | 0 | 0.25 |" in md
 
 
-def test_dgmrl_is_paired_with_eprl_seed_by_seed(tmp_path, monkeypatch):
+@pytest.mark.parametrize("dgmrl, eprl", [("dgmrl", "eprl"), ("dgmrl_gate", "eprl_gate")])
+def test_dgmrl_is_paired_with_eprl_seed_by_seed(tmp_path, monkeypatch, dgmrl, eprl):
     root = tmp_path / "runs"
-    for method in ("dgmrl", "eprl"):
+    for method in (dgmrl, eprl):
         for seed in (0, 1):
             _fabricated_run(root, "roundabout_hard", method, seed, [(100, 0.5)])
-    _fabricated_run(root, "roundabout_hard", "dgmrl", 2, [(100, 0.5)])  # no EPRL seed 2: left out of the pairs
-    outcomes = {("dgmrl", "seed0"): [1, 1, 0, 1], ("dgmrl", "seed1"): [0, 1, 1, 1], ("dgmrl", "seed2"): [1, 1, 1, 1],
-                ("eprl", "seed0"): [1, 0, 0, 0], ("eprl", "seed1"): [1, 1, 0, 1]}
+    _fabricated_run(root, "roundabout_hard", dgmrl, 2, [(100, 0.5)])  # no EPRL seed 2: left out of the pairs
+    outcomes = {(dgmrl, "seed0"): [1, 1, 0, 1], (dgmrl, "seed1"): [0, 1, 1, 1], (dgmrl, "seed2"): [1, 1, 1, 1],
+                (eprl, "seed0"): [1, 0, 0, 0], (eprl, "seed1"): [1, 1, 0, 1]}
     monkeypatch.setattr(bench, "evaluate_run", lambda path, **kw: (
         [_episode(i, bool(ok)) for i, ok in enumerate(outcomes[(path.parent.name, path.name)])], {}))
     run_bench(episodes=4, roots=[root], out_dir=tmp_path / "results", progress=False, with_reference=False)
     md = (tmp_path / "results" / "bench.md").read_text()
+    pair = f"{bench.ROW_LABELS[dgmrl]} vs {bench.ROW_LABELS[eprl]}"
     # seed 0: wins on episodes 1, 3; seed 1: wins on 2, loses on 0
-    assert "| roundabout_hard | 8 | 3 | 1 | 0.62 |" in md and "DGMRL against EPRL" in md
+    assert "DGMRL against EPRL" in md
+    assert f"| {pair} | roundabout_hard | pooled | 8 | 3 | 1 | 0.62 |" in md
+    assert f"| {pair} | roundabout_hard | seed0 | 4 | 2 | 0 | 0.5 |" in md
+    assert f"| {pair} | roundabout_hard | seed1 | 4 | 1 | 1 | 1 |" in md
+    assert "seed2 |" not in md.split("DGMRL against EPRL")[1].split("##")[0]
 
 
 def test_kl_runs_are_paired_with_their_own_prior(tmp_path, monkeypatch):

@@ -51,3 +51,41 @@ def family_comparisons(path: Path) -> list[str]:
 def test_no_module_compares_family_names():
     found = [line for path in sorted(PACKAGE.rglob("*.py")) if path not in REGISTRIES for line in family_comparisons(path)]
     assert not found, f"ask agents.factory.family_of(config) instead: {found}"
+
+
+def test_a_method_file_extends_another(monkeypatch, tmp_path):
+    """`extends:` starts from another method's settings; the extending file's win, and a missing base
+    or a cycle is a one-line error naming the file."""
+    import dgmrl_sumo.core.config as config_module
+    for name in ("defaults", "scenarios", "shifts"):
+        (tmp_path / f"{name}.yaml").write_text((config_module.EXPERIMENTS_DIR / f"{name}.yaml").read_text())
+    (tmp_path / "base.yaml").write_text("family: gate\ntotal_steps: 1234\nprior: {members: 3}\n")
+    (tmp_path / "child.yaml").write_text("extends: base\nprior: {encoder: {modalities: image}}\ntotal_steps: 99\n")
+    (tmp_path / "orphan.yaml").write_text("extends: nowhere\n")
+    (tmp_path / "a.yaml").write_text("extends: b\n")
+    (tmp_path / "b.yaml").write_text("extends: a\n")
+    monkeypatch.setattr(config_module, "EXPERIMENTS_DIR", tmp_path)
+    monkeypatch.setattr(config_module, "DEFAULTS_FILE", tmp_path / "defaults.yaml")
+    child = load_config("child")
+    assert (child["family"], child["total_steps"], child["prior"]["members"]) == ("gate", 99, 3)
+    assert child["prior"]["encoder"]["modalities"] == "image" and child["method"] == "child"
+    assert "extends" not in child
+    with pytest.raises(UserInputError, match=r"orphan.yaml: extends: 'nowhere' is not a method"):
+        load_config("orphan")
+    with pytest.raises(UserInputError, match=r"b.yaml: extends: a -> b -> a is a cycle"):
+        load_config("a")
+
+
+def test_the_gate_methods_differ_from_prior_gate_in_their_priors_encoder_alone():
+    """dgmrl_gate and eprl_gate are prior_gate over a prior of DGMRL's and EPRL's encoder."""
+    base = load_config("prior_gate")
+    for method, encoder in (("dgmrl_gate", load_config("dgmrl")["encoder"]), ("eprl_gate", load_config("eprl")["encoder"])):
+        config = load_config(method)
+        unused = {"graph_encoder", "graph_hidden", "graph_layers", "fusion", "attention_heads"} \
+            if encoder["modalities"] == "image" else set()  # a CNN alone reads none of these
+        assert {k: v for k, v in config["prior"]["encoder"].items() if k not in unused} == \
+            {k: v for k, v in encoder.items() if k not in unused}
+        assert {k: v for k, v in config.items() if k not in ("prior", "method")} == \
+            {k: v for k, v in base.items() if k not in ("prior", "method")}
+        assert {k: v for k, v in config["prior"].items() if k != "encoder"} == \
+            {k: v for k, v in base["prior"].items() if k != "encoder"}

@@ -144,8 +144,9 @@ def test_exported_run_acts_like_the_original(algo, left_out, tmp_data, tmp_path)
 
 
 def test_exported_runs_of_a_scenario_share_its_prior(tmp_data, tmp_path):
-    """checkpoints/<scenario>/<method>/seed<k>/prior.pt links to an identical checkpoints/<scenario>/prior.pt;
-    a run with another prior keeps its own copy, and re-exporting never writes through the link."""
+    """checkpoints/<scenario>/<method>/seed<k>/prior.pt links to an identical checkpoints/<scenario>/prior.pt,
+    else to the method's own checkpoints/<scenario>/<method>/prior.pt (the first export puts it there); a
+    run with yet another prior keeps its own copy, and re-exporting never writes through a link."""
     run = tmp_path / "run"
     run_trainer("dgmrl", run, STEPS)
     scenario_dir = tmp_path / "checkpoints" / "left_turn"
@@ -156,7 +157,15 @@ def test_exported_runs_of_a_scenario_share_its_prior(tmp_data, tmp_path):
     obs = random_obs(load_policy(run=run).agent.spec, 2, np.random.default_rng(1))
     assert np.array_equal(load_policy(run=out).act(obs), load_policy(run=run).act(obs))
     shared = (scenario_dir / "prior.pt").read_bytes()
-    (run / "prior.pt").write_bytes(b"another prior")
+    (run / "prior.pt").write_bytes(b"the method's own prior")  # e.g. dgmrl_gate's: moved up, shared by its seeds
     export_run(run, out, checkpoint_of_run(run).name)
-    assert not (out / "prior.pt").is_symlink() and (out / "prior.pt").read_bytes() == b"another prior"
+    method_prior = scenario_dir / "dgmrl" / "prior.pt"
+    assert (out / "prior.pt").is_symlink() and (out / "prior.pt").samefile(method_prior)
+    assert method_prior.read_bytes() == b"the method's own prior" and not method_prior.is_symlink()
+    second = export_run(run, scenario_dir / "dgmrl" / "seed1", checkpoint_of_run(run).name)
+    assert (second / "prior.pt").samefile(method_prior)
+    (run / "prior.pt").write_bytes(b"a third prior")  # neither shared one: the run keeps its own copy
+    export_run(run, out, checkpoint_of_run(run).name)
+    assert not (out / "prior.pt").is_symlink() and (out / "prior.pt").read_bytes() == b"a third prior"
     assert (scenario_dir / "prior.pt").read_bytes() == shared
+    assert method_prior.read_bytes() == b"the method's own prior"

@@ -125,7 +125,9 @@ def test_exported_run_acts_like_the_original(algo, left_out, tmp_data, tmp_path)
     drives the same test episodes as the run's checkpoint, action for action."""
     run = tmp_path / "run"
     run_trainer(algo, run, STEPS)
+    (run / "evaluations.csv").write_text("step,episodes,success_rate\n0,4,0.5\n")  # as select.rule validation writes
     slim = export_run(run, tmp_path / "slim", checkpoint_of_run(run).name)
+    assert (slim / "evaluations.csv").read_text() == (run / "evaluations.csv").read_text()  # what chose best.pt
     source = checkpoint_of_run(run)  # best.pt, or last.pt while no best exists yet
     exported = load_checkpoint(slim / "checkpoints" / source.name)["agent"]
     assert exported["acting_only"] and not [k for k in exported["nets"] if k.startswith(left_out)]

@@ -70,9 +70,10 @@ def atomic_torch_save(obj: Any, path: str | os.PathLike) -> None:
 
 
 def _numpy_safe_globals() -> list:
-    """What numpy arrays, scalars and dtypes need to load under weights_only (no code runs)."""
+    """What numpy arrays, scalars and dtypes need to load under weights_only (no code runs). `bytes`
+    too: an empty array (a replay with nothing in it yet) pickles its data as a call of bytes()."""
     core = getattr(np, "_core", None) or np.core  # numpy 2 / numpy 1
-    names = [core.multiarray._reconstruct, core.multiarray.scalar, np.ndarray, np.dtype]
+    names = [core.multiarray._reconstruct, core.multiarray.scalar, np.ndarray, np.dtype, bytes]
     return names + sorted({type(np.dtype(c)) for c in "?bBhHiIlLqQefdgFDGUSO"}, key=str)
 
 

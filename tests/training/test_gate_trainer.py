@@ -82,7 +82,8 @@ def test_a_gate_run_leaves_the_run_folder_of_every_family(road):
     assert "val" in RoadEnv.splits and "test" not in RoadEnv.splits
 
 
-@pytest.mark.parametrize("kill_at", [2, None])  # during the first validation; between two checkpoints
+# during the first validation; just after it (last.pt at step 0, its replay empty); between two checkpoints
+@pytest.mark.parametrize("kill_at", [2, 6, None])
 def test_a_killed_gate_run_resumes_exactly_as_if_it_had_not_stopped(road, kill_at):
     _, _, whole_run = road("whole")
     whole = run_record(whole_run)
@@ -92,8 +93,9 @@ def test_a_killed_gate_run_resumes_exactly_as_if_it_had_not_stopped(road, kill_a
         road("killed")
     RoadEnv.crash_at_reset = None
     run = whole_run.parent / "killed"
-    if kill_at is None:
-        assert load_checkpoint(run / "checkpoints" / "last.pt")["step"] > 0
+    if kill_at is None or kill_at == 6:
+        last = load_checkpoint(run / "checkpoints" / "last.pt")
+        assert (last["step"] > 0) if kill_at is None else (last["step"] == 0 and last["training"]["replay"]["option"].size == 0)
         _, _, resumed = road("killed", resume=True)
     else:  # nothing checkpointed yet: a fresh start in the same folder
         assert not (run / "checkpoints" / "last.pt").exists()

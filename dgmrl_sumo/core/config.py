@@ -136,10 +136,12 @@ def available_algos() -> list[str]:
     return sorted(p.stem for p in EXPERIMENTS_DIR.glob("*.yaml") if p.stem not in RESERVED_FILES)
 
 
-def method_file(algo: str) -> Path:
+def method_file(algo: str, unknown: str = "--algo: unknown value {!r}") -> Path:
+    """experiments/<algo>.yaml; a name that is no method file is a UserInputError, `unknown` formatted
+    with the name, then the methods there are."""
     path = EXPERIMENTS_DIR / f"{algo}.yaml"
-    if algo in RESERVED_FILES or not path.is_file():
-        raise UserInputError(f"--algo: unknown value {algo!r} (choose from {', '.join(available_algos())})")
+    if not isinstance(algo, str) or algo in RESERVED_FILES or not path.is_file():
+        raise UserInputError(f"{unknown.format(algo)} (choose from {', '.join(available_algos())})")
     return path
 
 
@@ -155,13 +157,11 @@ def method_chain(algo: str) -> list[tuple[Path, dict]]:
         chain.append((path, settings))
         if base is None:
             return chain[::-1]
-        if not isinstance(base, str) or base in RESERVED_FILES or not (EXPERIMENTS_DIR / f"{base}.yaml").is_file():
-            raise UserInputError(f"{display(path)}: extends: {base!r} is not a method "
-                                 f"(choose from {', '.join(available_algos())})")
+        base_path = method_file(base, f"{display(path)}: extends: {{!r}} is not a method")
         if base in seen:
             raise UserInputError(f"{display(path)}: extends: {' -> '.join([*seen, base])} is a cycle")
         seen.append(base)
-        path = EXPERIMENTS_DIR / f"{base}.yaml"
+        path = base_path
 
 
 def load_config(algo: str, overrides: dict | None = None, config_file: str | Path | None = None) -> dict:

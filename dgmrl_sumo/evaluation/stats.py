@@ -12,7 +12,7 @@ each task (stratified: every sample keeps each task's number of runs).
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -116,7 +116,12 @@ def paired_runs(method: str, scenario: str, runs: dict[str, list[EpisodeResult]]
                 baseline_runs: dict[str, list[EpisodeResult]]) -> PairedComparison:
     """Two trained methods on the same episodes: each seed folder of `runs` paired with the
     baseline's folder of the same name (seed k with seed k), episode by episode seed, counts summed."""
-    parts = list(paired_seeds(method, scenario, runs, baseline_runs).values())
+    return pooled(method, scenario, paired_seeds(method, scenario, runs, baseline_runs).values())
+
+
+def pooled(method: str, scenario: str, parts: Iterable[PairedComparison]) -> PairedComparison:
+    """Paired comparisons (e.g. one per seed) as one: counts summed, McNemar on the sums."""
+    parts = list(parts)
     wins, losses = sum(c.wins for c in parts), sum(c.losses for c in parts)
     return PairedComparison(method, scenario, sum(c.episodes for c in parts), wins, losses,
                             mcnemar_exact_p(wins, losses))

@@ -41,6 +41,7 @@ from dgmrl_sumo.evaluation.stats import (
     paired_runs,
     paired_seeds,
     paired_with_baseline,
+    pooled,
 )
 from dgmrl_sumo.rollout.episodes import EpisodeResult, iter_episodes
 from dgmrl_sumo.scenarios.catalogue import scenario_names
@@ -164,9 +165,9 @@ def format_markdown(rows: list[dict], episodes: int, paired: list[PairedComparis
                   "under the gate recipe), pooled over the seeds and per seed. wins: episodes DGMRL succeeds "
                   "in and EPRL fails; losses: the reverse; p: exact two-sided McNemar test.", "",
                   "| methods | scenario | seeds | episodes | wins | losses | p |", "|---|---|---|---|---|---|---|"]
-        for baseline, pooled, per_seed in versus:
-            pair = f"{ROW_LABELS.get(pooled.method, pooled.method)} vs {ROW_LABELS.get(baseline, baseline)}"
-            for seeds, c in (("pooled", pooled), *per_seed.items()):
+        for baseline, all_seeds, per_seed in versus:
+            pair = f"{ROW_LABELS.get(all_seeds.method, all_seeds.method)} vs {ROW_LABELS.get(baseline, baseline)}"
+            for seeds, c in (("pooled", all_seeds), *per_seed.items()):
                 lines.append(f"| {pair} | {c.scenario} | {seeds} | {c.episodes} | {c.wins} | {c.losses} | "
                              f"{c.p_value:.2g} |")
         lines.append("")
@@ -280,10 +281,12 @@ def run_bench(episodes: int = 200, workers: int = 2, roots: list[Path] | None = 
             overall[method] = {**iqm_of_seeds(tasks), "scenarios": len(tasks), "seeds": sum(map(len, tasks))}
     paired = [paired_with_baseline(m, s, runs, reference[("constant_speed", s)])
               for (m, s), runs in per_seed.items() if ("constant_speed", s) in reference]
-    versus = [(baseline, paired_runs(method, s, groups[(method, s)], groups[(baseline, s)]),
-               paired_seeds(method, s, groups[(method, s)], groups[(baseline, s)]))
-              for method, baseline in HEAD_TO_HEAD for s in scenario_names()
-              if (method, s) in groups and (baseline, s) in groups]
+    versus = []
+    for method, baseline in HEAD_TO_HEAD:
+        for s in scenario_names():
+            if (method, s) in groups and (baseline, s) in groups:
+                per_seed = paired_seeds(method, s, groups[(method, s)], groups[(baseline, s)])
+                versus.append((baseline, pooled(method, s, per_seed.values()), per_seed))
     vs_prior = [(paired_runs(m, s, groups[(m, s)], priors),
                  aggregate(m, s, [groups[(m, s)][seed] for seed in priors])["success_rate"],
                  aggregate(PRIOR_ROW, s, list(priors.values()))["success_rate"])

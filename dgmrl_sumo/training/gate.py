@@ -151,7 +151,10 @@ class GateTrainer:
     # --- the run ------------------------------------------------------------------------------
     def _validate_and_checkpoint(self) -> None:
         c = self.counters
-        row, is_best = self.validator.evaluate(self.agent, c["step"])
+        if c["updates"] == 0 and c["step"] == 0:  # the untrained gate drives as its prior: kept in the store
+            row, is_best = self.validator.evaluate_start(self.agent, self.run_dir / "prior.pt")
+        else:
+            row, is_best = self.validator.evaluate(self.agent, c["step"])
         self.validator.close()  # libsumo: the training env opens next
         self.validator.write(self.run_dir / "evaluations.csv")
         self.writer.add_scalar("validation/success_rate", row["success_rate"], c["step"])

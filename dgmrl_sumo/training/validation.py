@@ -7,12 +7,19 @@ and best.pt keeps the policy with the highest validation success (ties go to the
 evaluation: more training at the same score). The test range is never
 touched. The episodes run in the trainer's own process: its libsumo session is free, the
 training envs live in worker processes.
+
+A gate's starting policy is its prior itself, so `evaluate_start` keeps that evaluation in the
+evaluation store, keyed by the prior's contents, the scenario and what the validation env is given:
+the seeds of a method with one prior drive its start once.
 """
 from __future__ import annotations
 
 import csv
+import hashlib
 import io
+import json
 from dataclasses import dataclass
+from pathlib import Path
 
 from dgmrl_sumo.core.config_section import ConfigSection
 from dgmrl_sumo.core.errors import UserInputError
@@ -20,8 +27,10 @@ from dgmrl_sumo.core.files import atomic_write_text
 from dgmrl_sumo.drivers.learned import AgentPolicy
 from dgmrl_sumo.envs.driving_env import DrivingEnv
 from dgmrl_sumo.envs.spec import decision_kwargs_of, env_kwargs_of
+from dgmrl_sumo.evaluation.evaluate import eval_store_dir, prior_eval_key
 from dgmrl_sumo.evaluation.stats import summarise
 from dgmrl_sumo.rollout.episodes import run_episode
+from dgmrl_sumo.scenarios.catalogue import get_scenario
 
 SELECTION_RULES = ("train_window", "validation")
 VALIDATION_SPLIT = "val"
@@ -93,6 +102,32 @@ class Validator:
         self.history.append(row)
         return row, self.best is row
 
+    def evaluate_start(self, agent, prior_file: Path) -> tuple[dict, bool]:
+        """Evaluate an untrained gate, which drives exactly as its prior (`prior_file`), at step 0:
+        from the evaluation store where these episodes were driven before, else driven and stored."""
+        stored = self._start_file(prior_file)
+        row = _read_start_row(stored)
+        if row is None:
+            row, _ = self.evaluate(agent, 0)
+            try:
+                stored.parent.mkdir(parents=True, exist_ok=True)
+                atomic_write_text(stored, json.dumps(row))
+            except OSError:  # the store is a cache: a run goes on without it
+                pass
+        else:
+            self.history.append(row)
+        return row, self.best is row
+
+    def _start_file(self, prior_file: Path) -> Path:
+        """Where the store keeps a prior's step-0 validation under this run's validation settings."""
+        c = self.config
+        key = prior_eval_key(Path(prior_file), c["scenario"], VALIDATION_SPLIT)  # the prior's and the scenario's digests
+        what = {**key.meta(), "val": list(get_scenario(c["scenario"]).seed_range(VALIDATION_SPLIT)),
+                "seeds": self.settings.seeds(),
+                "obs_keys": list(self.obs_keys), "env": {**env_kwargs_of(c), **decision_kwargs_of(c)}}
+        digest = hashlib.sha256(json.dumps(what, sort_keys=True, default=str).encode()).hexdigest()[:16]
+        return eval_store_dir() / f"start_{digest}.json"
+
     def close(self) -> None:
         """Close the validation env (a trainer that steps SUMO in this process opens its own next)."""
         if self._env is not None:
@@ -106,3 +141,14 @@ class Validator:
         writer.writeheader()
         writer.writerows(self.history)
         atomic_write_text(path, buf.getvalue())
+
+
+def _read_start_row(path: Path) -> dict | None:
+    """A stored step-0 evaluation row (None when absent or not one)."""
+    try:
+        row = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+    if not isinstance(row, dict) or list(row) != EVALUATION_COLUMNS or row["step"] != 0:
+        return None
+    return row

@@ -1,6 +1,8 @@
 # DGMRL and EPRL under the gate recipe (dgmrl_gate, eprl_gate: the gate over a prior of each method's
-# encoder, docs/training.md) on every scenario, three seeds: 24 runs of 50,000 simulation steps, each
-# about 35-50 min beside another run on a 2-core CPU (8-10 h in all with PARALLEL=2; resumable).
+# encoder, docs/training.md) on every scenario, three seeds: 24 runs of 50,000 simulation steps. Beside
+# another run on a 2-core CPU an eprl_gate run takes 0.3-0.5 h and a dgmrl_gate run 1.2-1.7 h, and
+# each method's prior is fitted once per scenario first (8-45 min): about 16-20 h in all with
+# PARALLEL=2 (resumable).
 # prior_gate (the gate over the shared prior) is left out: `make train ALGO=prior_gate`. Every run is
 # evaluated on the 200 held-out test episodes of its best.pt, which was chosen on validation traffic.
 #   make campaign CAMPAIGN=gate PARALLEL=2     (or: python -m dgmrl_sumo campaign run gate --parallel 2)

@@ -43,9 +43,11 @@ def road(monkeypatch, tmp_path):
     monkeypatch.setattr(RoadEnv, "crash_at_reset", None)
     monkeypatch.setattr(RoadEnv, "splits", [])
 
-    def train(name: str, *extra: str, resume: bool = False):
+    def train(name: str, *extra: str, resume: bool = False, store: str | None = None):
+        """Train run `name`; its evaluation store is its own unless `store` names one to share."""
         from dgmrl_sumo.core.config import parse_set
 
+        monkeypatch.setenv("DGMRL_CACHE", str(tmp_path / "cache" / (store or name)))
         run = tmp_path / name
         config = load_config("prior_gate", parse_set([*ROAD, *extra]))
         trainer = gate_training.GateTrainer(config, run, resume=resume, progress=False)
@@ -103,6 +105,24 @@ def test_a_killed_gate_run_resumes_exactly_as_if_it_had_not_stopped(road, kill_a
     assert run_record(resumed) == whole
 
 
+def test_the_seeds_of_one_prior_drive_its_start_once_and_record_it_alike(road, tmp_path):
+    validation_seeds = 4  # select.episodes=2 from each of 2 starts
+    _, _, first = road("seed0", store="shared")
+    first_val = RoadEnv.splits.count("val")
+    RoadEnv.splits.clear()
+    _, _, second = road("seed1", "seed=1", store="shared")
+    assert RoadEnv.splits.count("val") == first_val - validation_seeds  # its start was read, not driven
+    first_rows, second_rows = ((run / "evaluations.csv").read_text().splitlines() for run in (first, second))
+    assert second_rows[1] == first_rows[1] and second_rows[1].startswith("0,4,")
+    RoadEnv.splits.clear()
+    (tmp_path / "prior.pt").write_bytes(b"another prior")  # another prior, or other validation seeds: driven again
+    road("other_prior", store="shared")
+    assert RoadEnv.splits.count("val") == first_val
+    RoadEnv.splits.clear()
+    road("other_seeds", "select.starts=[0,9]", store="shared")
+    assert RoadEnv.splits.count("val") == first_val
+
+
 @pytest.mark.parametrize("setting, message", [
     ("select.rule=train_window", "select.rule: a gate chooses best.pt on validation traffic"),
     ("env.action_repeat=5", "env.action_repeat: a gate holds its options itself"),
@@ -122,6 +142,7 @@ def test_settings_a_gate_cannot_honour_are_refused_before_a_run_folder_exists(se
 @pytest.mark.slow
 def test_train_prior_gate_on_sumo_gives_a_run_that_evaluate_drives_as_its_validation_did(tmp_path, monkeypatch):
     monkeypatch.setattr(pipeline, "DATA_DIR", tmp_path / "data")
+    monkeypatch.setenv("DGMRL_CACHE", str(tmp_path / "cache"))  # its start is driven, not read from a user's store
     run = tmp_path / "run"
     tiny = [s for s in TINY if not s.startswith(("sac.", "ppo.", "n_envs"))]
     args = argparse.Namespace(scenario="left_turn", algo="prior_gate", seed=0, steps=300, out=str(run), resume=False,

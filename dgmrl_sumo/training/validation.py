@@ -91,9 +91,8 @@ class Validator:
     def evaluate(self, agent, step: int) -> tuple[dict, bool]:
         """Evaluate `agent` now; (its history row, whether it is the new best)."""
         if self._env is None:
-            c = self.config
-            self._env = DrivingEnv(c["scenario"], split=VALIDATION_SPLIT, obs_keys=self.obs_keys,
-                                   **env_kwargs_of(c), **decision_kwargs_of(c))
+            self._env = DrivingEnv(self.config["scenario"], split=VALIDATION_SPLIT, obs_keys=self.obs_keys,
+                                   **self._env_options())
         policy = AgentPolicy(agent, self.config, source=None)
         results = [run_episode(self._env, policy, seed) for seed in self.settings.seeds()]
         summary = summarise(results)
@@ -124,9 +123,14 @@ class Validator:
         key = prior_eval_key(Path(prior_file), c["scenario"], VALIDATION_SPLIT)  # the prior's and the scenario's digests
         what = {**key.meta(), "val": list(get_scenario(c["scenario"]).seed_range(VALIDATION_SPLIT)),
                 "seeds": self.settings.seeds(),
-                "obs_keys": list(self.obs_keys), "env": {**env_kwargs_of(c), **decision_kwargs_of(c)}}
+                "obs_keys": list(self.obs_keys), "env": self._env_options()}
         digest = hashlib.sha256(json.dumps(what, sort_keys=True, default=str).encode()).hexdigest()[:16]
         return eval_store_dir() / f"start_{digest}.json"
+
+    def _env_options(self) -> dict:
+        """What the validation env is given besides scenario, split and observation keys (the store's
+        key for a start holds exactly this)."""
+        return {**env_kwargs_of(self.config), **decision_kwargs_of(self.config)}
 
     def close(self) -> None:
         """Close the validation env (a trainer that steps SUMO in this process opens its own next)."""

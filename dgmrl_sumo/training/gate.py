@@ -7,9 +7,10 @@ time, on the scenario's training traffic (episode i has reset seed seed * 100003
 validation env is opened only while it drives (libsumo holds one simulation per process). Steps
 count 0.1 s simulation steps, validations come after the episode that crosses `select.every`, and
 no episode is started that could run past `total_steps`. last.pt is written after every validation
-with everything the run needs to go on (gate, target, optimiser, replay, counters, random state),
-so a resumed run continues exactly as if it had not stopped; the training log and the validation
-history lose what came after it.
+and at the first episode end past each `log.checkpoint_every` steps, with everything the run needs
+to go on (gate, target, optimiser, replay, counters, random state). Every episode reloads SUMO with
+its own seed, so a resumed run continues exactly as if it had not stopped; the training log and
+the validation history lose what came after last.pt.
 """
 from __future__ import annotations
 
@@ -165,6 +166,7 @@ class GateTrainer:
 
     def _save_last(self) -> None:
         self.counters["wall_s"] = self._wall_s()
+        self.checkpointed_at = self.counters["step"]
         atomic_torch_save(self._checkpoint(full=True), self.ckpt_dir / "last.pt")
         atomic_write_text(self.ckpt_dir / RESUME_POINT_FILE,
                           json.dumps({"step": self.counters["step"], "wall_s": self.counters["wall_s"]}))
@@ -209,6 +211,7 @@ class GateTrainer:
         self.t0 = time.perf_counter()
         self._setup()
         self.t0 -= self.counters["wall_s"]
+        self.checkpointed_at = self.counters["step"]  # the step of last.pt, or 0 before it exists
         total = int(total_steps if total_steps is not None else self.config["total_steps"])
         c = self.counters
         bar = tqdm(total=total, initial=min(c["step"], total), unit="step", dynamic_ncols=True,
@@ -225,6 +228,8 @@ class GateTrainer:
                     env = None
                     c["next_eval"] += int(self.select.every)  # before the checkpoint, which must hold it
                     self._validate_and_checkpoint()
+                elif c["step"] // self.log_cfg.checkpoint_every > self.checkpointed_at // self.log_cfg.checkpoint_every:
+                    self._save_last()
         finally:
             if env is not None:
                 env.close()

@@ -84,24 +84,31 @@ def test_a_gate_run_leaves_the_run_folder_of_every_family(road):
     assert "val" in RoadEnv.splits and "test" not in RoadEnv.splits
 
 
-# during the first validation; just after it (last.pt at step 0, its replay empty); between two checkpoints
-@pytest.mark.parametrize("kill_at", [2, 6, None])
-def test_a_killed_gate_run_resumes_exactly_as_if_it_had_not_stopped(road, kill_at):
-    _, _, whole_run = road("whole")
+# during the first validation; just after it (last.pt at step 0, its replay empty); between two
+# validations; between two validations with a last.pt written in between (log.checkpoint_every)
+@pytest.mark.parametrize("kill_at, every", [(2, 5000), (6, 5000), (None, 5000), (None, 50)])
+def test_a_killed_gate_run_resumes_exactly_as_if_it_had_not_stopped(road, kill_at, every):
+    _, _, whole_run = road("whole", f"log.checkpoint_every={every}")
     whole = run_record(whole_run)
     resets_per_run = RoadEnv.resets
     RoadEnv.resets, RoadEnv.crash_at_reset = 0, kill_at or resets_per_run * 2 // 3
     with pytest.raises(KeyboardInterrupt):
-        road("killed")
+        road("killed", f"log.checkpoint_every={every}")
     RoadEnv.crash_at_reset = None
     run = whole_run.parent / "killed"
     if kill_at is None or kill_at == 6:
         last = load_checkpoint(run / "checkpoints" / "last.pt")
-        assert (last["step"] > 0) if kill_at is None else (last["step"] == 0 and last["training"]["replay"]["option"].size == 0)
-        _, _, resumed = road("killed", resume=True)
+        validated = [row["step"] for row in last["training"]["evaluations"]]
+        if kill_at == 6:
+            assert last["step"] == 0 and last["training"]["replay"]["option"].size == 0
+        elif every == 50:  # the last.pt of an episode end, not of a validation
+            assert last["step"] > validated[-1] and last["step"] // 50 > validated[-1] // 50
+        else:
+            assert last["step"] == validated[-1] > 0
+        _, _, resumed = road("killed", f"log.checkpoint_every={every}", resume=True)
     else:  # nothing checkpointed yet: a fresh start in the same folder
         assert not (run / "checkpoints" / "last.pt").exists()
-        _, _, resumed = road("killed")
+        _, _, resumed = road("killed", f"log.checkpoint_every={every}")
     assert run_record(resumed) == whole
 
 

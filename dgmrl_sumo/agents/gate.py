@@ -18,8 +18,10 @@ behind the agents' `act(obs)` interface, step by step, for evaluation, the bench
 """
 from __future__ import annotations
 
+import hashlib
 import math
 from collections.abc import Mapping
+from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Any
 
@@ -97,11 +99,39 @@ def check_gate_run(config: dict) -> None:
 
 
 class PriorFeatures:
-    """The prior's mixture-mean action and the gate's input features for one observation."""
+    """The prior's mixture-mean action and the gate's input features for one observation.
+
+    Inside `remembering()` the output for an observation seen before (in this block or an earlier
+    one) is the one kept then, not recomputed. The prior is frozen and deterministic, so no result
+    changes; what it saves is the prior's forward pass, most of a validation's time: validation
+    drives the same episodes every time, and a gate that mostly follows its prior revisits its states.
+    """
+
+    MEMO_LIMIT = 100_000  # observations kept (a few hundred MB of features); later ones are not
 
     def __init__(self, prior: ExpertPrior) -> None:
         self.prior = prior.eval()
         self.dim = len(prior.members) * prior.members[0].encoder.out_dim + 2 * prior.act_dim
+        self._memo: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}
+        self._remembering = False
+        self.memo_hits = self.memo_misses = 0
+
+    @contextmanager
+    def remembering(self):
+        """Reuse the outputs of observations seen before within this block (counted in memo_hits/misses)."""
+        self._remembering, self.memo_hits, self.memo_misses = True, 0, 0
+        try:
+            yield self
+        finally:
+            self._remembering = False
+
+    def _memo_key(self, obs) -> bytes:
+        digest = hashlib.blake2b(digest_size=16)
+        for key in self.prior.obs_keys:
+            value = np.ascontiguousarray(obs[key])
+            digest.update(f"{key}:{value.dtype.str}:{value.shape}".encode())
+            digest.update(memoryview(value).cast("B"))
+        return digest.digest()
 
     @torch.no_grad()
     def batch(self, obs) -> tuple[np.ndarray, np.ndarray]:
@@ -118,8 +148,20 @@ class PriorFeatures:
         return mean.clamp(-1.0, 1.0).cpu().numpy(), torch.cat([*zs, mean, std], dim=-1).cpu().numpy()
 
     def __call__(self, obs) -> tuple[np.ndarray, np.ndarray]:
-        action, feat = self.batch(obs)
-        return action[0], feat[0]
+        if not self._remembering:
+            action, feat = self.batch(obs)
+            return action[0], feat[0]
+        key = self._memo_key(obs)
+        kept = self._memo.get(key)
+        if kept is None:
+            self.memo_misses += 1
+            action, feat = self.batch(obs)
+            kept = action[0], feat[0]
+            if len(self._memo) < self.MEMO_LIMIT:
+                self._memo[key] = kept
+        else:
+            self.memo_hits += 1
+        return kept[0].copy(), kept[1].copy()  # what the caller does with them never reaches the memo
 
 
 class GateQ(nn.Module):

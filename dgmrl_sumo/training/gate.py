@@ -152,13 +152,17 @@ class GateTrainer:
     # --- the run ------------------------------------------------------------------------------
     def _validate_and_checkpoint(self) -> None:
         c = self.counters
-        if c["updates"] == 0 and c["step"] == 0:  # the untrained gate drives as its prior: kept in the store
-            row, is_best = self.validator.evaluate_start(self.agent, self.run_dir / "prior.pt")
-        else:
-            row, is_best = self.validator.evaluate(self.agent, c["step"])
+        with self.gate.features.remembering() as memo:  # the same episodes each time: the prior's states recur
+            if c["updates"] == 0 and c["step"] == 0:  # the untrained gate drives as its prior: kept in the store
+                row, is_best = self.validator.evaluate_start(self.agent, self.run_dir / "prior.pt")
+            else:
+                row, is_best = self.validator.evaluate(self.agent, c["step"])
         self.validator.close()  # libsumo: the training env opens next
         self.validator.write(self.run_dir / "evaluations.csv")
         self.writer.add_scalar("validation/success_rate", row["success_rate"], c["step"])
+        if memo.memo_hits + memo.memo_misses:
+            self.writer.add_scalar("validation/prior_memo_hits", memo.memo_hits / (memo.memo_hits + memo.memo_misses),
+                                   c["step"])
         c["validated"] = True
         if is_best:
             atomic_torch_save(self._checkpoint(full=False), self.ckpt_dir / "best.pt")

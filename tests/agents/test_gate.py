@@ -1,12 +1,23 @@
 """The option gate over the expert prior (agents.gate): n-step targets over options of different
 lengths, the untrained gate driving exactly like the prior, an option that ends the episode in one
 of its sub-steps keeping that step's reward and ending there, the time-aware gate's clock and its
-terminal timeouts, the unanimous ensemble, and GateAgent acting step by step as Gate drives."""
+terminal timeouts, the unanimous ensemble, GateAgent acting step by step as Gate drives, and the
+prior's outputs remembered by observation inside `remembering()`."""
 import numpy as np
 import pytest
 import torch
+from helpers.sac_kl import random_obs, tiny_prior
 
-from dgmrl_sumo.agents.gate import Gate, GateAgent, GateConfig, GateQ, NStepReplay, make_gate_q, update
+from dgmrl_sumo.agents.gate import (
+    Gate,
+    GateAgent,
+    GateConfig,
+    GateQ,
+    NStepReplay,
+    PriorFeatures,
+    make_gate_q,
+    update,
+)
 from dgmrl_sumo.core.errors import UserInputError
 
 
@@ -233,3 +244,38 @@ def test_a_gate_state_loads_only_as_a_gate_and_only_with_its_prior():
 def test_bad_gate_settings_are_refused_by_name(section, message):
     with pytest.raises(UserInputError, match=message):
         GateConfig.from_dict(section)
+
+
+def test_inside_remembering_the_prior_runs_once_per_observation_and_gives_what_it_gave():
+    prior = tiny_prior()  # reads the graph keys, not the bird's-eye view
+    batched = random_obs(3, np.random.default_rng(0))
+    first, second, third = ({k: v[i] for k, v in batched.items()} for i in range(3))
+    features = PriorFeatures(prior)
+    fresh = [features(o) for o in (first, second, third)]
+    forward_passes = []
+    features.batch = lambda obs, run=features.batch: forward_passes.append(1) or run(obs)
+    with features.remembering() as memo:
+        outputs = [features(o) for o in (first, second, first, third, second)]
+        assert (memo.memo_hits, memo.memo_misses, len(forward_passes)) == (2, 3, 3)
+    for got, want in zip(outputs, [fresh[0], fresh[1], fresh[0], fresh[2], fresh[1]]):
+        assert all(np.array_equal(g, w) for g, w in zip(got, want))
+    outputs[0][1][0] += 1.0  # what a caller does with an output never reaches the memo
+    with features.remembering() as memo:  # a later block reuses what earlier ones kept
+        other_view = {**first, "bev": first["bev"] + 1}  # a key the prior does not read
+        moved = {**first, "node_features": first["node_features"] + 0.5}
+        again = [features(o) for o in (third, other_view, moved)]
+        assert np.array_equal(again[1][1], fresh[0][1])
+        assert (memo.memo_hits, memo.memo_misses, len(forward_passes)) == (2, 1, 4)
+    features(first)  # outside a block every call runs the prior
+    assert len(forward_passes) == 5
+
+
+def test_remembering_keeps_at_most_its_limit_of_observations():
+    batched = random_obs(2, np.random.default_rng(1))
+    first, second = ({k: v[i] for k, v in batched.items()} for i in range(2))
+    features = PriorFeatures(tiny_prior())
+    features.MEMO_LIMIT = 1
+    with features.remembering() as memo:
+        for o in (first, second, first, second):
+            features(o)
+    assert (memo.memo_hits, memo.memo_misses) == (1, 3)  # the second was never kept

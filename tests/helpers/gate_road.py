@@ -1,5 +1,6 @@
 """A fake road for whole gate training runs (tests of training.gate): no SUMO, episodes of at most
 30 steps, and the prior's features on it."""
+from contextlib import contextmanager
 from types import SimpleNamespace
 
 import numpy as np
@@ -41,14 +42,25 @@ class RoadEnv:
 
 
 class RoadFeatures:
-    """The prior on the fake road: it asks for speed 0.3 everywhere; features of (t, kind)."""
+    """The prior on the fake road: it asks for speed 0.3 everywhere; features of (t, kind). `calls`
+    holds, per call, the split of the episode under way and whether it came inside `remembering()`."""
 
     dim = 4
     prior = SimpleNamespace(spec={"t": ((), np.float32)}, obs_keys=("t",))
+    calls: list[tuple[str, bool]] = []
 
     def __init__(self, prior=None) -> None:
-        pass
+        self.inside = False
+
+    @contextmanager
+    def remembering(self):
+        self.inside = True
+        try:
+            yield SimpleNamespace(memo_hits=0, memo_misses=0)
+        finally:
+            self.inside = False
 
     def __call__(self, obs):
+        RoadFeatures.calls.append((RoadEnv.splits[-1], self.inside))
         t, kind = obs
         return np.array([0.3, 0.0], np.float32), np.array([t / 30, kind, 1 - t / 30, 0.5], np.float32)

@@ -42,6 +42,7 @@ def road(monkeypatch, tmp_path):
     monkeypatch.setattr(RoadEnv, "resets", 0)
     monkeypatch.setattr(RoadEnv, "crash_at_reset", None)
     monkeypatch.setattr(RoadEnv, "splits", [])
+    monkeypatch.setattr(RoadFeatures, "calls", [])
 
     def train(name: str, *extra: str, resume: bool = False, store: str | None = None):
         """Train run `name`; its evaluation store is its own unless `store` names one to share."""
@@ -82,6 +83,9 @@ def test_a_gate_run_leaves_the_run_folder_of_every_family(road):
     assert best["step"] == max(s for s, r in zip(steps, rates) if r == max(rates))  # ties to the later
     assert "training" not in best and best["agent"]["format"] == "dgmrl_sumo.gate/1"
     assert "val" in RoadEnv.splits and "test" not in RoadEnv.splits
+    # validation's prior outputs may be remembered, training's never (its episodes do not recur)
+    assert {split: inside for split, inside in RoadFeatures.calls} == {"val": True, "train": False}
+    assert len(set(RoadFeatures.calls)) == 2
 
 
 # during the first validation; just after it (last.pt at step 0, its replay empty); between two

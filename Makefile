@@ -5,7 +5,7 @@ PY := $(VENV)/bin/python
 # CPU build by default (fast, small). For a CUDA GPU: make install TORCH_SPEC=torch
 TORCH_SPEC ?= torch==2.13.0
 SCEN ?= left_turn
-ALGO ?= dgmrl
+ALGO ?=                # train: the CLI's default (prior_gate, the best measured); dgmrl: the paper's
 SEED ?= 0
 STEPS ?=
 OUT ?=
@@ -24,7 +24,7 @@ STORAGE ?=
 ONLY ?=                # campaign runs matching these patterns only, e.g. ONLY="left_turn/dgmrl/*"
 REPRODUCE ?=           # 1: `make campaign` also trains the runs checkpoints/ holds already
 
-TRAIN_ARGS := --scenario $(SCEN) --algo $(ALGO) --seed $(SEED) --device $(DEVICE) \
+TRAIN_ARGS := --scenario $(SCEN) $(if $(ALGO),--algo $(ALGO)) --seed $(SEED) --device $(DEVICE) \
 	$(if $(STEPS),--steps $(STEPS)) $(if $(OUT),--out $(OUT)) $(if $(RESUME),--resume) \
 	$(foreach s,$(SET),--set $(s))
 
@@ -71,7 +71,7 @@ demos: install
 	$(PY) -m dgmrl_sumo demos --scenario $(SCEN)
 
 prior: install
-	$(PY) -m dgmrl_sumo prior --scenario $(SCEN) --algo $(ALGO)
+	$(PY) -m dgmrl_sumo prior --scenario $(SCEN) $(if $(ALGO),--algo $(ALGO))
 
 bench: install
 	$(PY) -m dgmrl_sumo bench --episodes $(EPISODES) $(BENCH_CAMPAIGN)

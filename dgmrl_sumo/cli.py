@@ -15,6 +15,9 @@ from dgmrl_sumo.scenarios.catalogue import scenario_names
 
 EXIT_USER_ERROR = 2
 EXIT_FAILED = 1
+# What `train` (and so `make train`) runs without --algo: the best measured recipe, by the rule
+# of docs/notebook/2026-12-18-recipe-screening.md, round 19 (the paper's method is --algo dgmrl).
+DEFAULT_TRAIN_ALGO = "prior_gate"
 
 
 class _HelpFormatter(argparse.HelpFormatter):
@@ -154,7 +157,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = command("train", "train a method on a scenario")
     p.add_argument("--scenario", default=None, help=f"{scenario_help} (default: the method's, left_turn)")
-    p.add_argument("--algo", default="dgmrl", help=f"the method (experiments/<algo>.yaml), {method_help}")
+    p.add_argument("--algo", default=DEFAULT_TRAIN_ALGO,
+                   help=f"the method (experiments/<algo>.yaml; dgmrl: the paper's), {method_help}")
     p.add_argument("--seed", type=_count(0), default=None, help="random seed (default: the config's, 0)")
     p.add_argument("--steps", type=_count(1), default=None,
                    help="total environment steps (default: the config's total_steps)")

@@ -118,7 +118,8 @@ class PriorFeatures:
 
     @contextmanager
     def remembering(self):
-        """Reuse the outputs of observations seen before within this block (counted in memo_hits/misses)."""
+        """Inside: an observation seen in this or an earlier block gets the output kept then (this
+        block's reuses and computations are counted in memo_hits and memo_misses)."""
         self._remembering, self.memo_hits, self.memo_misses = True, 0, 0
         try:
             yield self

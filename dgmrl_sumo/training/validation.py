@@ -88,13 +88,17 @@ class Validator:
         every = int(self.settings.every)
         return -(-step // every) * every
 
-    def evaluate(self, agent, step: int) -> tuple[dict, bool]:
-        """Evaluate `agent` now; (its history row, whether it is the new best)."""
+    def env(self) -> DrivingEnv:
+        """The validation env, opened on first use and kept until close()."""
         if self._env is None:
             self._env = DrivingEnv(self.config["scenario"], split=VALIDATION_SPLIT, obs_keys=self.obs_keys,
                                    **self._env_options())
-        policy = AgentPolicy(agent, self.config, source=None)
-        results = [run_episode(self._env, policy, seed) for seed in self.settings.seeds()]
+        return self._env
+
+    def evaluate(self, agent, step: int) -> tuple[dict, bool]:
+        """Evaluate `agent` now; (its history row, whether it is the new best)."""
+        policy, env = AgentPolicy(agent, self.config, source=None), self.env()
+        results = [run_episode(env, policy, seed) for seed in self.settings.seeds()]
         summary = summarise(results)
         row = {"step": int(step), "episodes": len(results),
                **{k: round(float(summary[k]), 4) for k in EVALUATION_COLUMNS[2:]}}

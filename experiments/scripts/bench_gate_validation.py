@@ -14,19 +14,20 @@ from __future__ import annotations
 import argparse
 import json
 import time
+from contextlib import nullcontext
 from pathlib import Path
 
 import torch
 
 from dgmrl_sumo.agents.common import load_checkpoint
+from dgmrl_sumo.agents.factory import obs_keys_of
 from dgmrl_sumo.agents.gate import GateAgent, GateConfig
 from dgmrl_sumo.agents.prior import ExpertPrior
 from dgmrl_sumo.core.errors import UserInputError, run_script
 from dgmrl_sumo.core.yamlfile import read_yaml
 from dgmrl_sumo.drivers.learned import AgentPolicy
-from dgmrl_sumo.envs.driving_env import DrivingEnv
 from dgmrl_sumo.rollout.episodes import run_episode
-from dgmrl_sumo.training.validation import VALIDATION_SPLIT
+from dgmrl_sumo.training.validation import SelectConfig, Validator
 
 
 def main() -> None:
@@ -50,18 +51,18 @@ def main() -> None:
     untrained = GateAgent.over(prior, cfg, best["max_steps"])
     trained = GateAgent.over(prior, cfg, best["max_steps"], q_state=best["q"])
     trained.gate.features = untrained.gate.features  # one memo, as the trainer's one agent has
-    env = DrivingEnv(config["scenario"], split=VALIDATION_SPLIT, obs_keys=prior.obs_keys)
+    validator = Validator(config, obs_keys_of(config), SelectConfig.from_dict(config.get("select")))
+    env = validator.env()  # the env the trainer validates on, with the run's env settings
 
     def drive(agent: GateAgent, remember: bool) -> tuple[list, dict]:
         policy, features = AgentPolicy(agent, config, source=None), agent.gate.features
         start = time.perf_counter()
-        if not remember:
+        with features.remembering() if remember else nullcontext() as memo:
             results = [run_episode(env, policy, seed) for seed in range(a.episodes)]
-            return results, {"s": round(time.perf_counter() - start, 1)}
-        with features.remembering() as memo:
-            results = [run_episode(env, policy, seed) for seed in range(a.episodes)]
-        share = memo.memo_hits / max(memo.memo_hits + memo.memo_misses, 1)
-        return results, {"s": round(time.perf_counter() - start, 1), "remembered": round(share, 3)}
+        timing = {"s": round(time.perf_counter() - start, 1)}
+        if remember:
+            timing["remembered"] = round(memo.memo_hits / max(memo.memo_hits + memo.memo_misses, 1), 3)
+        return results, timing
 
     try:
         plain, best_alone = drive(trained, False)
@@ -69,7 +70,7 @@ def main() -> None:
         _, again = drive(untrained, True)
         remembered, best_from_memo = drive(trained, True)
     finally:
-        env.close()
+        validator.close()
     print(json.dumps({"run": str(run), "episodes": a.episodes, "steps": sum(r.length for r in plain),
                       "best_alone": best_alone, "prior_filling": filling, "prior_again": again,
                       "best_from_prior_memo": best_from_memo, "same_results": plain == remembered}))

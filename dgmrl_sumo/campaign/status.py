@@ -24,6 +24,7 @@ from dgmrl_sumo.core.paths import display
 from dgmrl_sumo.core.runlock import holder, is_held
 from dgmrl_sumo.core.yamlfile import read_yaml
 from dgmrl_sumo.training.resume_point import read_resume_point
+from dgmrl_sumo.training.validation import best_evaluation, read_evaluations
 
 STATUS_FILE = "campaign_status.md"
 
@@ -38,6 +39,7 @@ class RunStatus:
     test_success: float | None
     note: str = ""
     committed: Path | None = None  # the export that makes this run done, when the storage's run is not
+    best_validation: dict | None = None  # the evaluations.csv row that chose best.pt (select.rule: validation)
 
     @property
     def speed(self) -> float | None:
@@ -105,7 +107,8 @@ def _from_export(spec: RunSpec, folder: Path, tested: list) -> RunStatus:
     row = _last_log_row(folder)
     return RunStatus(spec, "done", spec.steps, float(row["wall_s"]) if row else None,
                      float(row["success_rate_20"]) if row else None, _success(tested),
-                     f"committed: {display(folder)}", committed=folder)
+                     f"committed: {display(folder)}", committed=folder,
+                     best_validation=best_evaluation(read_evaluations(folder / "evaluations.csv")))
 
 
 def run_status(spec: RunSpec, committed: Path | None = None) -> RunStatus:
@@ -125,7 +128,8 @@ def run_status(spec: RunSpec, committed: Path | None = None) -> RunStatus:
         steps, wall = logged_steps, float(row["wall_s"]) if row else None
     success_20 = float(row["success_rate_20"]) if row else None
     tested = _complete_evaluation(run_dir, spec.eval_episodes) if trained else None
-    status = RunStatus(spec, "pending", min(steps, spec.steps), wall, success_20, _success(tested) if tested else None)
+    status = RunStatus(spec, "pending", min(steps, spec.steps), wall, success_20, _success(tested) if tested else None,
+                       best_validation=best_evaluation(read_evaluations(run_dir / "evaluations.csv")))
     if locked:
         who = holder(run_dir) or state
         status.state, status.note = "running", f"on {who.get('host', '?')} (pid {who.get('pid', '?')})"
@@ -195,11 +199,14 @@ def format_status(campaign: Campaign, statuses: list[RunStatus]) -> str:
     """The markdown table of every run and the totals line."""
     lines = [f"# Campaign {campaign.name} ({display(campaign.path)})", "",
              f"Runs in {display(campaign.storage)}; test success over {campaign.eval_episodes} held-out episodes.", "",
-             "| run | state | env steps | success_rate_20 (training) | test success | wall time | note |",
-             "|---|---|---|---|---|---|---|"]
+             "| run | state | env steps | success_rate_20 (training) | best validation (step) | test success "
+             "| wall time | note |",
+             "|---|---|---|---|---|---|---|---|"]
     for s in statuses:
         wall = "-" if s.wall_s is None else _hours(s.wall_s)
-        lines.append(f"| {s.spec.name} | {s.state} | {s.steps} / {s.spec.steps} | {_fmt(s.success_20)} | "
+        best = s.best_validation
+        chosen = "-" if best is None else f"{best['success_rate']:.2f} ({best['step']})"
+        lines.append(f"| {s.spec.name} | {s.state} | {s.steps} / {s.spec.steps} | {_fmt(s.success_20)} | {chosen} | "
                      f"{_fmt(s.test_success, 3)} | {wall} | {s.note.replace('|', '/')} |")
     return "\n".join(lines + ["", totals_line(statuses), ""])
 

@@ -76,12 +76,8 @@ class Validator:
 
     @property
     def best(self) -> dict | None:
-        """The evaluation best.pt holds: highest success rate, the later of equal ones."""
-        best = None
-        for row in self.history:
-            if best is None or row["success_rate"] >= best["success_rate"]:
-                best = row
-        return best
+        """The evaluation best.pt holds."""
+        return best_evaluation(self.history)
 
     def next_step(self, step: int) -> int:
         """The first step >= `step` due an evaluation (multiples of `every`; 0 is the start)."""
@@ -149,6 +145,27 @@ class Validator:
         writer.writeheader()
         writer.writerows(self.history)
         atomic_write_text(path, buf.getvalue())
+
+
+def best_evaluation(history: list[dict]) -> dict | None:
+    """The row that chose best.pt: highest success rate, the later of equal ones (None if no rows)."""
+    best = None
+    for row in history:
+        if best is None or row["success_rate"] >= best["success_rate"]:
+            best = row
+    return best
+
+
+def read_evaluations(path: Path) -> list[dict]:
+    """A run's evaluations.csv as history rows ([] when the run has none, e.g. `select.rule:
+    train_window`, or it is not one)."""
+    try:
+        with open(path, newline="") as fh:
+            rows = list(csv.DictReader(fh))
+        return [{"step": int(r["step"]), "episodes": int(r["episodes"]),
+                 **{k: float(r[k]) for k in EVALUATION_COLUMNS[2:]}} for r in rows]
+    except (OSError, KeyError, TypeError, ValueError):
+        return []
 
 
 def _read_start_row(path: Path) -> dict | None:

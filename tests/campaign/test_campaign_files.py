@@ -8,6 +8,7 @@ import dgmrl_sumo.campaign.runner as runner
 from dgmrl_sumo.campaign.spec import CAMPAIGNS_DIR, load_campaign
 from dgmrl_sumo.campaign.worker import is_trained, write_state
 from dgmrl_sumo.cli import main
+from dgmrl_sumo.training.validation import SelectConfig, Validator, read_evaluations
 
 
 def campaign_file(tmp_path, **keys):
@@ -58,3 +59,19 @@ def test_a_run_that_spent_its_budget_short_of_the_steps_counts_as_trained_for_th
     assert is_trained(tmp_path, 50_000) and not is_trained(tmp_path, 60_000)
     write_state(tmp_path, trained_steps=49_700, finished_budget=None)
     assert not is_trained(tmp_path, 50_000) and is_trained(tmp_path, 49_000)
+
+
+def test_status_shows_the_validation_that_chose_each_runs_best_pt(tmp_path, capsys):
+    campaign = load_campaign(campaign_file(tmp_path))
+    dgmrl, eprl = campaign.runs
+    validated = Validator({"scenario": "left_turn"}, ("bev",), SelectConfig(rule="validation"))
+    validated.history = [{"step": s, "episodes": 100, "success_rate": rate, "collision_rate": 1 - rate,
+                          "timeout_rate": 0.0, "mean_return": rate} for s, rate in ((0, 0.96), (100, 0.97), (200, 0.97))]
+    dgmrl.run_dir.mkdir(parents=True)
+    validated.write(dgmrl.run_dir / "evaluations.csv")
+    assert read_evaluations(dgmrl.run_dir / "evaluations.csv") == validated.history
+    assert main(["campaign", "status", str(campaign.path)]) == 0
+    rows = {line.split(" | ")[0].lstrip("| "): line.split(" | ") for line in capsys.readouterr().out.splitlines()
+            if line.startswith("| left_turn/")}
+    assert rows[dgmrl.name][4] == "0.97 (200)"  # a tie goes to the later evaluation, as best.pt does
+    assert rows[eprl.name][4] == "-"  # no validation history

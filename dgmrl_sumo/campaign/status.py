@@ -24,7 +24,7 @@ from dgmrl_sumo.core.paths import display
 from dgmrl_sumo.core.runlock import holder, is_held
 from dgmrl_sumo.core.yamlfile import read_yaml
 from dgmrl_sumo.training.resume_point import read_resume_point
-from dgmrl_sumo.training.validation import best_evaluation, read_evaluations
+from dgmrl_sumo.training.validation import EVALUATIONS_FILE, best_evaluation, read_evaluations
 
 STATUS_FILE = "campaign_status.md"
 
@@ -78,6 +78,11 @@ def _same_values(ran: dict, wanted: dict) -> bool:
     return True
 
 
+def _chosen_validation(run_dir: Path) -> dict | None:
+    """The validation row that chose the run's best.pt (None without a validation history)."""
+    return best_evaluation(read_evaluations(run_dir / EVALUATIONS_FILE))
+
+
 def _complete_evaluation(run_dir: Path, episodes: int) -> list | None:
     try:
         return evaluation(run_dir, episodes)
@@ -108,7 +113,7 @@ def _from_export(spec: RunSpec, folder: Path, tested: list) -> RunStatus:
     return RunStatus(spec, "done", spec.steps, float(row["wall_s"]) if row else None,
                      float(row["success_rate_20"]) if row else None, _success(tested),
                      f"committed: {display(folder)}", committed=folder,
-                     best_validation=best_evaluation(read_evaluations(folder / "evaluations.csv")))
+                     best_validation=_chosen_validation(folder))
 
 
 def run_status(spec: RunSpec, committed: Path | None = None) -> RunStatus:
@@ -129,7 +134,7 @@ def run_status(spec: RunSpec, committed: Path | None = None) -> RunStatus:
     success_20 = float(row["success_rate_20"]) if row else None
     tested = _complete_evaluation(run_dir, spec.eval_episodes) if trained else None
     status = RunStatus(spec, "pending", min(steps, spec.steps), wall, success_20, _success(tested) if tested else None,
-                       best_validation=best_evaluation(read_evaluations(run_dir / "evaluations.csv")))
+                       best_validation=_chosen_validation(run_dir))
     if locked:
         who = holder(run_dir) or state
         status.state, status.note = "running", f"on {who.get('host', '?')} (pid {who.get('pid', '?')})"

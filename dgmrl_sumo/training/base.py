@@ -46,7 +46,7 @@ from dgmrl_sumo.core.paths import PROJECT_ROOT, display
 from dgmrl_sumo.envs.spec import ACTION_DIM, decision_kwargs_of, env_kwargs_of
 from dgmrl_sumo.envs.vector import SumoVectorEnv
 from dgmrl_sumo.training.resume_point import RESUME_POINT_FILE
-from dgmrl_sumo.training.validation import SelectConfig, Validator
+from dgmrl_sumo.training.validation import EVALUATIONS_FILE, SelectConfig, Validator
 
 #: training_log.csv's success rate over the last `log.window` episodes; the design document names the
 #: column after the default window of 20, and the name stays whatever the window
@@ -252,7 +252,7 @@ class BaseTrainer:
         if self.validator is not None:
             self.validator.history = [dict(r) for r in ck.get("evaluations", [])]
             self.next_eval = int(ck.get("next_eval", 0))
-            self.validator.write(self.run_dir / "evaluations.csv")
+            self.validator.write(self.run_dir / EVALUATIONS_FILE)
         self.obs, _ = self.venv.replay(self.ep_seed, self.ep_actions)
 
     # --- per-step bookkeeping -------------------------------------------------------------------
@@ -328,7 +328,7 @@ class BaseTrainer:
         if self.validator is None or self.step < self.next_eval:
             return
         row, is_best = self.validator.evaluate(self.agent, self.step)
-        self.validator.write(self.run_dir / "evaluations.csv")
+        self.validator.write(self.run_dir / EVALUATIONS_FILE)
         self.writer.add_scalar("validation/success_rate", row["success_rate"], self.step)
         if is_best:
             self.best_score = row["success_rate"]

@@ -44,7 +44,7 @@ from dgmrl_sumo.envs.spec import env_kwargs_of
 from dgmrl_sumo.training.base import WINDOW_SUCCESS_RATE, LogConfig, TrainingLog
 from dgmrl_sumo.training.prior_pipeline import ensure_prior
 from dgmrl_sumo.training.resume_point import RESUME_POINT_FILE
-from dgmrl_sumo.training.validation import SelectConfig, Validator
+from dgmrl_sumo.training.validation import EVALUATIONS_FILE, SelectConfig, Validator
 
 CHECKPOINT_FORMAT = "dgmrl_sumo.trainer/1"
 EPISODE_SEED_STRIDE = 100_003  # episode i of a run of seed s: reset seed s * stride + i
@@ -147,7 +147,7 @@ class GateTrainer:
         self.counters = {k: t[k] for k in self.counters}
         self.log = TrainingLog(self.run_dir / "training_log.csv", t["log_rows"])
         self.validator.history = [dict(r) for r in t["evaluations"]]
-        self.validator.write(self.run_dir / "evaluations.csv")
+        self.validator.write(self.run_dir / EVALUATIONS_FILE)
 
     # --- the run ------------------------------------------------------------------------------
     def _validate_and_checkpoint(self) -> None:
@@ -158,7 +158,7 @@ class GateTrainer:
             else:
                 row, is_best = self.validator.evaluate(self.agent, c["step"])
         self.validator.close()  # libsumo: the training env opens next
-        self.validator.write(self.run_dir / "evaluations.csv")
+        self.validator.write(self.run_dir / EVALUATIONS_FILE)
         self.writer.add_scalar("validation/success_rate", row["success_rate"], c["step"])
         if memo.memo_hits + memo.memo_misses:
             self.writer.add_scalar("validation/prior_memo_hits", memo.memo_hits / (memo.memo_hits + memo.memo_misses),

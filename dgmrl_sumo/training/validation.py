@@ -35,6 +35,7 @@ from dgmrl_sumo.scenarios.catalogue import get_scenario
 SELECTION_RULES = ("train_window", "validation")
 VALIDATION_SPLIT = "val"
 EVALUATION_COLUMNS = ["step", "episodes", "success_rate", "collision_rate", "timeout_rate", "mean_return"]
+EVALUATIONS_FILE = "evaluations.csv"  # in the run folder: the validation history, one row per evaluation
 
 
 @dataclass

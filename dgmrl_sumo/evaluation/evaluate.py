@@ -190,8 +190,30 @@ def evaluate_prior(prior: Path, scenario: str, episodes: int = 200, workers: int
     if not prior.is_file():
         raise UserInputError(f"{display(prior)}: no such prior")
     key = prior_eval_key(prior, scenario, split)
-    return _stored_or_run(key, {"prior": str(prior)}, list(range(seed, seed + episodes)), {}, workers, progress,
-                          f"prior {display(prior)}", True, store_dir)
+    exported = read_stored(*prior_memo_files(prior), key)
+    return _stored_or_run(key, {"prior": str(prior)}, list(range(seed, seed + episodes)), exported, workers,
+                          progress, f"prior {display(prior)}", True, store_dir)
+
+
+def prior_memo_files(prior: Path) -> tuple[Path, Path]:
+    """(csv, json) where a committed prior keeps its stored test episodes: <stem>_eval.{csv,json}
+    beside the file a link points at (checkpoints/<scenario>/prior_eval.csv for a scenario's shared
+    prior), so a fresh clone's `bench` reads them as it reads a run's eval.csv."""
+    real = Path(prior).resolve()
+    stem = real.with_name(f"{real.stem}_eval")
+    return stem.with_suffix(".csv"), stem.with_suffix(".json")
+
+
+def export_prior_evaluation(prior: Path, scenario: str, store_dir: Path | None = None) -> int:
+    """Copy the stored test episodes of `prior` on `scenario` beside it (prior_memo_files), unless
+    that copy already holds as many; the number of episodes the copy holds."""
+    key = prior_eval_key(Path(prior), scenario)
+    memo = prior_memo_files(prior)
+    known = read_stored(*memo, key)
+    episodes = {**known, **read_stored(*key.store_files(store_dir), key)}
+    if len(episodes) > len(known):
+        write_stored(*memo, key, episodes)
+    return len(episodes)
 
 
 def driver_identity(driver: str | dict) -> str:
@@ -250,15 +272,17 @@ def export_evaluation(run: Path, key: EvalKey, out: Path, store_dir: Path | None
 
 
 def export_evaluated_run(run: Path, out: Path) -> int:
-    """The run in its small committed form (agents.run_files.export_run) with its stored evaluation;
-    the number of test episodes copied. An earlier export at `out` is replaced whole, so that no
+    """The run in its small committed form (agents.run_files.export_run) with its stored evaluation
+    and its prior's (export_prior_evaluation); the number of the run's test episodes copied. An earlier export at `out` is replaced whole, so that no
     file of another run (an old last.pt beside the new best.pt) stays; it is written beside `out`
     first, so a failed export leaves `out` as it was."""
     key = run_eval_key(run)[0]  # before the export: exporting in place rewrites the checkpoint
     checkpoint = checkpoint_of_run(run).name
     if out.exists() and out.resolve() == run.resolve():
         export_run(run, out, checkpoint)
-        return export_evaluation(run, key, out)
+        episodes = export_evaluation(run, key, out)
+        _export_prior_evaluation_of(out, key.scenario)
+        return episodes
     if out.is_dir() and any(out.iterdir()) and not _is_run_folder(out):
         raise UserInputError(f"{display(out)}: holds files and is not a run folder; not replacing it")
     stage = out.with_name(f".{out.name}.export")  # a sibling: the shared prior link (../../prior.pt) holds
@@ -271,7 +295,14 @@ def export_evaluated_run(run: Path, out: Path) -> int:
         raise
     shutil.rmtree(out, ignore_errors=True)
     stage.rename(out)
+    _export_prior_evaluation_of(out, key.scenario)
     return episodes
+
+
+def _export_prior_evaluation_of(run: Path, scenario: str) -> None:
+    """The run's prior.pt (a link to the shared one, once exported) keeps its stored test episodes too."""
+    if (run / "prior.pt").is_file():
+        export_prior_evaluation(run / "prior.pt", scenario)
 
 
 def _is_run_folder(folder: Path) -> bool:

@@ -7,8 +7,8 @@ Every method is also compared with constant_speed on the very same test episodes
 the same traffic): wins, losses and the exact two-sided McNemar p-value, a sharper test of "better
 than constant_speed" than comparing two intervals. DGMRL and EPRL are compared the same way with
 each other, seed k against seed k. Each scenario's committed prior (checkpoints/<scenario>/prior.pt)
-drives the test episodes alone as a reference row, and every KL-regularised run is paired with the
-prior.pt it was trained with: does the SAC stage improve on its prior?
+drives the test episodes alone as a reference row, and every run trained with a prior (KL-regularised
+or gated) is paired with the prior.pt it was trained with: does the RL stage improve on its prior?
 Where a method has 3 or more seeds, the interquartile mean of the seeds' success rates and its
 stratified-bootstrap interval (dgmrl_sumo.evaluation.stats) are given too, per scenario and over scenarios.
 A run that cannot be evaluated (a broken checkpoint) is reported on one line and left out.
@@ -55,7 +55,8 @@ ABLATION_SCENARIOS = ("left_turn", "roundabout_hard")  # the paper's Tables II a
 PRIOR_ROW = "prior"  # a scenario's committed expert prior, driving alone
 #: methods beside the paper's in Table I, shown where they have runs (no "make train" hint where they have none)
 OTHER_METHODS = {"dgmrl_gate": "DGMRL, gate recipe (not in the paper)", "eprl_gate": "EPRL, gate recipe (not in the paper)",
-                 "prior_gate": "prior gate (not in the paper)"}
+                 "prior_gate": "prior gate (not in the paper)", "gail_val": "GAIL, best.pt chosen on validation",
+                 "ppo_val": "PPO, best.pt chosen on validation", "sac_lstm_val": "SAC, best.pt chosen on validation"}
 ROW_LABELS = {PRIOR_ROW: "expert prior alone", **TABLE1_METHODS, **OTHER_METHODS}
 HEAD_TO_HEAD = (("dgmrl", "eprl"), ("dgmrl_gate", "eprl_gate"))  # the paper's key claim, on the same seeds and episodes
 PAPER_DIR = EXPERIMENTS_DIR / "paper_reference"
@@ -173,7 +174,7 @@ def format_markdown(rows: list[dict], episodes: int, paired: list[PairedComparis
         lines.append("")
     if vs_prior:
         lines += ["## Against its own prior (same seeds, same test episodes)", "",
-                  "Each KL-regularised run paired, episode by episode, with the prior.pt it was trained with, "
+                  "Each run trained with a prior (KL-regularised or gated) paired, episode by episode, with that prior.pt, "
                   "driving alone. wins: episodes the run succeeds in and its prior fails; losses: the reverse; "
                   "p: exact two-sided McNemar test.", "",
                   "| method | scenario | episodes | method's success | prior's success | wins | losses | p |",

@@ -102,6 +102,7 @@ class PPOTrainer(BaseTrainer):
                 torch.set_num_threads(int(self.config["torch_threads"]))
                 self._update()
                 torch.set_num_threads(1)
+                self._maybe_validate()  # the policy changes only here: each evaluation is of an update's result
                 self._maybe_checkpoint()
         torch.set_num_threads(int(self.config["torch_threads"]))
 

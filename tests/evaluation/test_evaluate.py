@@ -1,7 +1,7 @@
 """Evaluating a run or a prior: a broken checkpoint refused before any worker starts, the evaluation
 store (a smaller evaluation served by a larger one and never replacing it, a prior evaluated once
 per contents, none reused across scenario definitions) and exports (an exported run serves its
-copy of the evaluation; re-exporting replaces the earlier export whole)."""
+copy of the evaluation, a committed prior its own; re-exporting replaces the earlier export whole)."""
 import shutil
 
 import pytest
@@ -119,6 +119,35 @@ def test_export_replaces_an_earlier_export_whole(tmp_path, monkeypatch):
     with pytest.raises(UserInputError, match="not a run folder"):
         evaluate.export_evaluated_run(new, user_folder)
     assert (user_folder / "todo.txt").read_text() == "keep me"
+
+
+def test_an_export_keeps_its_priors_episodes_beside_the_shared_prior(tmp_path, monkeypatch):
+    """A fresh clone's bench reads a committed prior's test episodes from prior_eval.csv beside the
+    file its runs link to, and a refitted prior (other contents) is driven again, not served."""
+    monkeypatch.setenv("DGMRL_CACHE", str(tmp_path / "cache"))
+    run = _torch_checkpoint_run(tmp_path / "runs", 0)
+    (run / "prior.pt").write_bytes(b"prior weights")
+    key = evaluate.prior_eval_key(run / "prior.pt", "left_turn")
+    write_stored(*key.store_files(), key, {r.seed: r for r in fake_episodes(range(6))})
+    shared = tmp_path / "checkpoints" / "left_turn" / "prior.pt"
+    shared.parent.mkdir(parents=True)
+    shared.write_bytes(b"prior weights")
+    evaluate.export_evaluated_run(run, shared.parent / "dgmrl" / "seed0")
+    assert (shared.parent / "dgmrl" / "seed0" / "prior.pt").is_symlink()
+    assert evaluate.prior_memo_files(shared) == (shared.with_name("prior_eval.csv"), shared.with_name("prior_eval.json"))
+    assert shared.with_name("prior_eval.csv").is_file()
+    monkeypatch.setenv("DGMRL_CACHE", str(tmp_path / "fresh_clone_cache"))
+    monkeypatch.setattr(evaluate, "iter_episodes", lambda *a, **kw: pytest.fail("should be served from prior_eval.csv"))
+    served = evaluate.evaluate_prior(shared.parent / "dgmrl" / "seed0" / "prior.pt", "left_turn", episodes=6,
+                                     progress=False)
+    assert [r.success for r in served] == [True, False, True, False, True, False]
+    asked = []
+    monkeypatch.setattr(evaluate, "iter_episodes",
+                        lambda scenario, spec, seeds, workers, env_kwargs: asked.append(list(seeds))
+                        or iter(fake_episodes(seeds, success=lambda s: True)))
+    shared.write_bytes(b"refitted prior")
+    assert all(r.success for r in evaluate.evaluate_prior(shared, "left_turn", episodes=6, progress=False))
+    assert asked == [list(range(6))]
 
 
 def test_evaluations_of_another_scenario_definition_are_not_reused(tmp_path):

@@ -63,6 +63,18 @@ def test_validation_drives_val_traffic_only_and_best_pt_is_its_best(tmp_path, tm
 
 
 @pytest.mark.slow
+def test_ppo_validates_during_training_not_only_at_the_start_and_end(tmp_path, tmp_data):
+    """The on-policy loop evaluates at the first update at or after each select.every steps."""
+    args = argparse.Namespace(scenario="left_turn", algo="ppo", seed=0, steps=STEPS, out=str(tmp_path / "run"),
+                              resume=False, device="cpu", config=None, quiet=True,
+                              set=TINY_BASE + ["env.max_steps=60", "select.rule=validation", "select.every=100",
+                                               "select.episodes=1", "ppo.rollout_steps=50", "ppo.minibatch_size=16"])
+    assert main_train(args) == 0
+    rows = (tmp_path / "run" / "evaluations.csv").read_text().splitlines()[1:]
+    assert [int(r.split(",")[0]) for r in rows] == [0, 100, 200, 300]  # updates every 50 x n_envs (1 or 2) steps
+
+
+@pytest.mark.slow
 def test_the_evaluation_history_survives_a_kill_and_resume(tmp_path, tmp_data, monkeypatch):
     a, b = tmp_path / "A", tmp_path / "B"
     assert main_train(train_args(a, STEPS)) == 0

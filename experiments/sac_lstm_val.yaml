@@ -1,6 +1,6 @@
-# The paper's SAC (kinematic LSTM) baseline (sac_lstm.yaml) with best.pt chosen on validation traffic, as the gate
-# recipe's runs choose theirs (100 deterministic episodes, val reset seeds 0-49 and 200-249, every
-# 10,000 steps), instead of the paper's best training window: Table I's baselines under the
+# The paper's SAC (kinematic LSTM) baseline (sac_lstm.yaml) with best.pt chosen on validation
+# traffic, as the gate recipe's runs choose theirs (100 deterministic episodes, val reset seeds 0-49
+# and 200-249, every 10,000 steps), instead of the paper's best training window: Table I's baselines under the
 # checkpoint rule of dgmrl_gate and eprl_gate (experiments/campaigns/baselines_val.yaml).
 extends: sac_lstm
 select:

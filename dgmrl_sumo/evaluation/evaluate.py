@@ -273,9 +273,9 @@ def export_evaluation(run: Path, key: EvalKey, out: Path, store_dir: Path | None
 
 def export_evaluated_run(run: Path, out: Path) -> int:
     """The run in its small committed form (agents.run_files.export_run) with its stored evaluation
-    and its prior's (export_prior_evaluation); the number of the run's test episodes copied. An earlier export at `out` is replaced whole, so that no
-    file of another run (an old last.pt beside the new best.pt) stays; it is written beside `out`
-    first, so a failed export leaves `out` as it was."""
+    and its prior's (export_prior_evaluation); the number of the run's test episodes copied. An
+    earlier export at `out` is replaced whole, so that no file of another run (an old last.pt beside
+    the new best.pt) stays; it is written beside `out` first, so a failed export leaves `out` as it was."""
     key = run_eval_key(run)[0]  # before the export: exporting in place rewrites the checkpoint
     checkpoint = checkpoint_of_run(run).name
     if out.exists() and out.resolve() == run.resolve():

@@ -2,9 +2,4 @@
 # recipe's runs choose theirs (100 deterministic episodes, val reset seeds 0-49 and 200-249, every
 # 10,000 steps), instead of the paper's best training window: Table I's baselines under the
 # checkpoint rule of dgmrl_gate and eprl_gate (experiments/campaigns/baselines_val.yaml).
-extends: gail
-select:
-  rule: validation
-  every: 10000
-  episodes: 50
-  starts: [0, 200]
+extends: [gail, select_validation]

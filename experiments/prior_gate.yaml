@@ -3,10 +3,6 @@
 # the frozen prior's features choose between letting the prior drive and stopping, and the prior is
 # overridden only where all three agree. 50,000 simulation steps; best.pt is chosen on 100
 # validation episodes (val reset seeds 0-49 and 200-249) every 10,000 steps.
+extends: select_validation
 family: gate
 total_steps: 50000
-select:
-  rule: validation
-  every: 10000
-  episodes: 50
-  starts: [0, 200]

@@ -145,23 +145,34 @@ def method_file(algo: str, unknown: str = "--algo: unknown value {!r}") -> Path:
     return path
 
 
+def _base_file(name, path: Path) -> Path:
+    """The file an `extends:` entry of `path` names: a method file experiments/<name>.yaml, or a
+    profile experiments/profiles/<name>.yaml (settings shared by methods, not a method itself)."""
+    profile = EXPERIMENTS_DIR / "profiles" / f"{name}.yaml"
+    if isinstance(name, str) and profile.is_file() and not (EXPERIMENTS_DIR / f"{name}.yaml").is_file():
+        return profile
+    return method_file(name, f"{display(path)}: extends: {{!r}} is neither a method nor a profile")
+
+
 def method_chain(algo: str) -> list[tuple[Path, dict]]:
-    """(file, settings) of a method and of the methods it `extends:`, the base first: a method file
-    may start from another's settings (`extends: prior_gate`) and change a few."""
-    path = method_file(algo)
+    """(file, settings) of a method and of every file it `extends:`, each base before the files that
+    build on it: a method may start from another's settings and a profile's (`extends: [gail,
+    select_validation]`; later bases win) and change a few. A file reached twice counts once."""
     chain: list[tuple[Path, dict]] = []
-    seen = [algo]
-    while True:
+
+    def visit(path: Path, trail: list[str]) -> None:
+        if any(path == done for done, _ in chain):
+            return
         settings = _load_yaml_mapping(path)
-        base = settings.pop("extends", None)
+        bases = settings.pop("extends", None)
+        for base in [] if bases is None else bases if isinstance(bases, list) else [bases]:
+            if base in trail:
+                raise UserInputError(f"{display(path)}: extends: {' -> '.join([*trail, base])} is a cycle")
+            visit(_base_file(base, path), [*trail, base])
         chain.append((path, settings))
-        if base is None:
-            return chain[::-1]
-        base_path = method_file(base, f"{display(path)}: extends: {{!r}} is not a method")
-        if base in seen:
-            raise UserInputError(f"{display(path)}: extends: {' -> '.join([*seen, base])} is a cycle")
-        seen.append(base)
-        path = base_path
+
+    visit(method_file(algo), [algo])
+    return chain
 
 
 def load_config(algo: str, overrides: dict | None = None, config_file: str | Path | None = None) -> dict:

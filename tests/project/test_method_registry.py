@@ -9,7 +9,7 @@ from helpers import ROOT
 
 from dgmrl_sumo.agents.factory import FAMILIES, build_agent, family_of
 from dgmrl_sumo.agents.prior import ExpertPrior, PriorConfig
-from dgmrl_sumo.core.config import available_algos, load_config
+from dgmrl_sumo.core.config import available_algos, load_config, method_chain
 from dgmrl_sumo.core.errors import UserInputError
 from dgmrl_sumo.models import EncoderConfig
 from dgmrl_sumo.perf.update import DEFAULT_SPACE
@@ -53,27 +53,56 @@ def test_no_module_compares_family_names():
     assert not found, f"ask agents.factory.family_of(config) instead: {found}"
 
 
-def test_a_method_file_extends_another(monkeypatch, tmp_path):
-    """`extends:` starts from another method's settings; the extending file's win, and a missing base
-    or a cycle is a one-line error naming the file."""
+@pytest.fixture
+def experiments_dir(monkeypatch, tmp_path):
+    """An empty experiments folder with the project's defaults, catalogue and shifts, in use."""
     import dgmrl_sumo.core.config as config_module
     for name in ("defaults", "scenarios", "shifts"):
         (tmp_path / f"{name}.yaml").write_text((config_module.EXPERIMENTS_DIR / f"{name}.yaml").read_text())
-    (tmp_path / "base.yaml").write_text("family: gate\ntotal_steps: 1234\nprior: {members: 3}\n")
-    (tmp_path / "child.yaml").write_text("extends: base\nprior: {encoder: {modalities: image}}\ntotal_steps: 99\n")
-    (tmp_path / "orphan.yaml").write_text("extends: nowhere\n")
-    (tmp_path / "a.yaml").write_text("extends: b\n")
-    (tmp_path / "b.yaml").write_text("extends: a\n")
     monkeypatch.setattr(config_module, "EXPERIMENTS_DIR", tmp_path)
     monkeypatch.setattr(config_module, "DEFAULTS_FILE", tmp_path / "defaults.yaml")
+    return tmp_path
+
+
+def test_a_method_file_extends_another(experiments_dir):
+    """`extends:` starts from another method's settings; the extending file's win, and a missing base
+    or a cycle is a one-line error naming the file."""
+    (experiments_dir / "base.yaml").write_text("family: gate\ntotal_steps: 1234\nprior: {members: 3}\n")
+    (experiments_dir / "child.yaml").write_text("extends: base\nprior: {encoder: {modalities: image}}\ntotal_steps: 99\n")
+    (experiments_dir / "orphan.yaml").write_text("extends: nowhere\n")
+    (experiments_dir / "a.yaml").write_text("extends: b\n")
+    (experiments_dir / "b.yaml").write_text("extends: a\n")
     child = load_config("child")
     assert (child["family"], child["total_steps"], child["prior"]["members"]) == ("gate", 99, 3)
     assert child["prior"]["encoder"]["modalities"] == "image" and child["method"] == "child"
     assert "extends" not in child
-    with pytest.raises(UserInputError, match=r"orphan.yaml: extends: 'nowhere' is not a method"):
+    with pytest.raises(UserInputError, match=r"orphan.yaml: extends: 'nowhere' is neither a method nor a profile"):
         load_config("orphan")
     with pytest.raises(UserInputError, match=r"b.yaml: extends: a -> b -> a is a cycle"):
         load_config("a")
+
+
+def test_a_method_file_extends_several_bases_and_profiles(experiments_dir):
+    """`extends: [a, b]` applies the bases in order (later ones win, the file itself last); a name
+    may be a profile in experiments/profiles/, which is not a method; a base reached twice counts once."""
+    (experiments_dir / "profiles").mkdir()
+    (experiments_dir / "profiles" / "short.yaml").write_text("total_steps: 10\nselect: {rule: validation}\n")
+    (experiments_dir / "base.yaml").write_text("family: gate\ntotal_steps: 1234\nprior: {members: 3}\n")
+    (experiments_dir / "mid.yaml").write_text("extends: base\nprior: {members: 4}\n")
+    (experiments_dir / "child.yaml").write_text("extends: [mid, base, short]\nprior: {epochs: 2}\n")
+    child = load_config("child")
+    assert (child["family"], child["total_steps"], child["select"]["rule"]) == ("gate", 10, "validation")
+    assert (child["prior"]["members"], child["prior"]["epochs"]) == (4, 2)  # base once, before mid
+    assert [p.name for p, _ in method_chain("child")] == ["base.yaml", "mid.yaml", "short.yaml", "child.yaml"]
+    assert "short" not in available_algos()
+
+
+def test_validation_methods_share_one_select_profile():
+    """prior_gate and the *_val baselines take the validation rule from one profile, and resolve to it."""
+    profile = load_config("prior_gate")["select"]
+    assert profile["rule"] == "validation"
+    for method in ("gail_val", "ppo_val", "sac_lstm_val", "dgmrl_gate", "eprl_gate"):
+        assert load_config(method)["select"] == profile, method
 
 
 def test_the_gate_methods_differ_from_prior_gate_in_their_priors_encoder_alone():

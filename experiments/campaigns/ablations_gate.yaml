@@ -1,0 +1,25 @@
+# Tables II and III under the gate recipe, on their two scenarios: dgmrl_gate with a GCN+GRU prior
+# (dgmrl_gcn_gru_gate) and with a concatenation prior (dgmrl_concat_gate), seed 0, 50k steps. The
+# other rows are runs of other campaigns: STC-DGNN / attention is dgmrl_gate (gate.yaml), GCN is
+# prior_gate (the shared prior's encoder). Each method's prior is fitted once per scenario first
+# (10-45 min); a run then takes 1.2-1.7 h beside another on a 2-core CPU: about 4-6 h in all with
+# PARALLEL=2 (resumable).
+#   make campaign CAMPAIGN=ablations_gate PARALLEL=2
+# Keys as in paper.yaml.
+description: Tables II-III under the gate recipe (GCN+GRU and Concat priors), seed 0 (50k steps)
+storage: runs/campaigns/ablations_gate
+committed: checkpoints
+steps: 50000
+eval_episodes: 200
+device: cpu
+resources:
+  cpus: 1
+  gpus: 0
+  memory_gb: 2
+retries: 3
+set: {}
+overrides: {}
+grid:
+  - methods: [dgmrl_gcn_gru_gate, dgmrl_concat_gate]
+    scenarios: [left_turn, roundabout_hard]
+    seeds: [0]

@@ -5,10 +5,14 @@
 # (10-45 min); a run then takes 1.2-1.7 h beside another on a 2-core CPU: about 4-6 h in all with
 # PARALLEL=2 (resumable).
 #   make campaign CAMPAIGN=ablations_gate PARALLEL=2
+# Exports go to results/ablations_gate/, where git keeps each run's record (config, training log,
+# validation history, test episodes) and ignores its weights (*.pt: a prior of its own and a gate,
+# about 18 MB a run), which the repository's size budget has no room for; `make bench` therefore
+# lists these runs only where their weights are (runs/, or a machine that exported them).
 # Keys as in paper.yaml.
 description: Tables II-III under the gate recipe (GCN+GRU and Concat priors), seed 0 (50k steps)
 storage: runs/campaigns/ablations_gate
-committed: checkpoints
+committed: results/ablations_gate
 steps: 50000
 eval_episodes: 200
 device: cpu

@@ -244,10 +244,10 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--only", action="append", metavar="PATTERN", help=only_help)
     c.set_defaults(func=_lazy("dgmrl_sumo.campaign.runner", "main_status"))
     c = steps.add_parser("export", help="copy the done runs, small (no replay buffer or optimiser state), "
-                                        "with their evaluation, into checkpoints/")
+                                        "with their evaluation, into the file's committed folder")
     c.add_argument("file", metavar="FILE", help=file_help)
     c.add_argument("--storage", default=None, metavar="DIR", help=storage_help)
-    c.add_argument("--to", default=None, metavar="DIR", help="default: checkpoints/")
+    c.add_argument("--to", default=None, metavar="DIR", help="default: the file's `committed:` folder (checkpoints/)")
     c.add_argument("--only", action="append", metavar="PATTERN", help=only_help)
     c.set_defaults(func=_lazy("dgmrl_sumo.campaign.runner", "main_export"))
 

@@ -10,7 +10,7 @@ from dgmrl_sumo.campaign.spec import Campaign, RunSpec, load_campaign, select_ru
 from dgmrl_sumo.campaign.status import campaign_status, totals_line, write_status
 from dgmrl_sumo.core.config import AUTO_THREADS_MAX
 from dgmrl_sumo.core.errors import UserInputError
-from dgmrl_sumo.core.paths import PROJECT_ROOT, display
+from dgmrl_sumo.core.paths import display
 
 BACKENDS = ("local", "ray")
 
@@ -101,6 +101,6 @@ def main_status(args) -> int:
 
 def main_export(args) -> int:
     campaign = select_runs(load_campaign(args.file, storage=args.storage), args.only)
-    written = export_campaign(campaign, Path(args.to) if args.to else PROJECT_ROOT / "checkpoints")
+    written = export_campaign(campaign, Path(args.to) if args.to else campaign.committed)
     print(f"campaign {campaign.name}: exported {len(written)} of {len(campaign.runs)} runs")
     return 0

@@ -182,21 +182,26 @@ def fit_prior(config: dict, data: dict, device: str = "cpu", progress: bool = Tr
     return prior
 
 
-def demonstration_datasets(config: dict, progress: bool = True) -> list[dict[str, np.ndarray]]:
-    """The demonstrations a prior of this config learns from before any DAgger round: the expert's
-    clean episodes and, with prior.pushed_episodes and prior.stopped_episodes, the pushed ones
-    (recorded when missing)."""
+def demonstration_files(config: dict, progress: bool = True) -> list[tuple[Path, int]]:
+    """(file, episodes used) of the demonstrations a prior of this config learns from before any
+    DAgger round, recorded when missing: the expert's clean episodes and, with prior.pushed_episodes
+    and prior.stopped_episodes, the pushed ones."""
     p, scenario = config["prior"], config["scenario"]
     env_kwargs = env_kwargs_of(config)
-    demos = ensure_demos(scenario, p["demo_episodes"], env_kwargs, seed=p["seed"], progress=progress)
-    datasets = [load_demos(demos, episodes=p["demo_episodes"])]
+    files = [(ensure_demos(scenario, p["demo_episodes"], env_kwargs, seed=p["seed"], progress=progress),
+              p["demo_episodes"])]
     if p["pushed_episodes"]:
-        pushed = ensure_pushed(scenario, p["pushed_episodes"], p["push_sigma"], env_kwargs, p["seed"], progress)
-        datasets.append(load_demos(pushed, episodes=p["pushed_episodes"]))
+        files.append((ensure_pushed(scenario, p["pushed_episodes"], p["push_sigma"], env_kwargs, p["seed"], progress),
+                      p["pushed_episodes"]))
     if p["stopped_episodes"]:
-        stopped = ensure_pushed(scenario, p["stopped_episodes"], 0.0, env_kwargs, p["seed"], progress, stop=True)
-        datasets.append(load_demos(stopped, episodes=p["stopped_episodes"]))
-    return datasets
+        files.append((ensure_pushed(scenario, p["stopped_episodes"], 0.0, env_kwargs, p["seed"], progress, stop=True),
+                      p["stopped_episodes"]))
+    return files
+
+
+def demonstration_datasets(config: dict, progress: bool = True) -> list[dict[str, np.ndarray]]:
+    """The arrays of demonstration_files, each cut to the episodes the config uses."""
+    return [load_demos(path, episodes=episodes) for path, episodes in demonstration_files(config, progress)]
 
 
 def train_prior(config: dict, device: str = "cpu", progress: bool = True):
@@ -232,10 +237,11 @@ def train_prior(config: dict, device: str = "cpu", progress: bool = True):
 
 
 @contextmanager
-def scenario_lock(scenario: str):
-    """Held while a process records demonstrations or fits a prior of `scenario`: parallel runs of one
-    scenario wait for the first to build them instead of building them twice."""
-    path = DATA_DIR / scenario / ".lock"
+def scenario_lock(scenario: str, name: str = ""):
+    """Held while a process records demonstrations of `scenario` (no name) or fits one of its priors
+    (name: prior_<key>): parallel runs wait for the first to build what they share instead of
+    building it twice, and priors of different settings fit side by side."""
+    path = DATA_DIR / scenario / f".{name}.lock" if name else DATA_DIR / scenario / ".lock"
     path.parent.mkdir(parents=True, exist_ok=True)
     with open(path, "w") as fh:
         fcntl.flock(fh, fcntl.LOCK_EX)
@@ -248,11 +254,16 @@ def scenario_lock(scenario: str):
 def ensure_prior(config: dict, device: str = "cpu", progress: bool = True) -> tuple[Any, Path, dict]:
     """The expert prior of this config: committed, cached, or built (train_prior) and cached."""
     check_prior_settings(config)
-    with scenario_lock(config["scenario"]):
-        return _ensure_prior(config, device, progress)
+    scenario = config["scenario"]
+    with scenario_lock(scenario):  # the demonstrations, which every prior of the scenario shares
+        key = keyed_demonstrations(config, progress)
+    with scenario_lock(scenario, f"prior_{key}"):  # this prior's fit alone: others of the scenario go on
+        return _find_or_fit_prior(config, key, device, progress)
 
 
-def _ensure_prior(config: dict, device: str, progress: bool) -> tuple[Any, Path, dict]:
+def keyed_demonstrations(config: dict, progress: bool = True) -> str:
+    """The key of this config's prior, its demonstrations recorded first where missing or damaged
+    (and, if the prior has still to be fitted, the pushed ones it learns from too)."""
     scenario = config["scenario"]
     demos = ensure_demos(scenario, config["prior"]["demo_episodes"], env_kwargs_of(config),
                          seed=config["prior"]["seed"], progress=progress)
@@ -263,14 +274,26 @@ def _ensure_prior(config: dict, device: str, progress: bool) -> tuple[Any, Path,
         demos = ensure_demos(scenario, config["prior"]["demo_episodes"], env_kwargs_of(config),
                              seed=config["prior"]["seed"], progress=progress)
         key = prior_key(config, demos)
-    committed = COMMITTED_DIR / scenario / "prior.pt"
-    cached = DATA_DIR / scenario / f"prior_{key}.pt"
+    if _existing_prior(config, key) is None:
+        demonstration_files(config, progress)
+    return key
+
+
+def _existing_prior(config: dict, key: str) -> Path | None:
+    """The committed prior if it has this key, else the cached one of this key, else None."""
+    committed = COMMITTED_DIR / config["scenario"] / "prior.pt"
     if committed.is_file() and load_checkpoint(committed).get("fit_metrics", {}).get("key") == key:
-        prior = ExpertPrior.load(committed, device=device)
-        return prior, committed, prior.fit_metrics
-    if cached.is_file():
-        prior = ExpertPrior.load(cached, device=device)
-        return prior, cached, prior.fit_metrics
+        return committed
+    cached = DATA_DIR / config["scenario"] / f"prior_{key}.pt"
+    return cached if cached.is_file() else None
+
+
+def _find_or_fit_prior(config: dict, key: str, device: str, progress: bool) -> tuple[Any, Path, dict]:
+    found = _existing_prior(config, key)
+    if found is not None:
+        prior = ExpertPrior.load(found, device=device)
+        return prior, found, prior.fit_metrics
+    cached = DATA_DIR / config["scenario"] / f"prior_{key}.pt"
     prior = train_prior(config, device, progress)
     prior.fit_metrics["key"] = key
     prior.save(cached)

@@ -101,6 +101,22 @@ def test_export_is_small_and_keeps_the_evaluation(reference, tmp_path, monkeypat
 
 
 @pytest.mark.slow
+def test_export_goes_to_the_campaign_files_committed_folder(reference, tmp_path, capsys):
+    """`campaign export FILE` writes where the file's `committed:` says, the folder its status reads
+    exports from (checkpoints/ only when the file names none); `--to` overrides it."""
+    committed = tmp_path / "records"
+    file = tiny_campaign(tmp_path / "file", committed=str(committed))
+    assert main(["campaign", "export", str(file), "--storage", str(reference.storage)]) == 0
+    assert sorted(p.name for p in (committed / "left_turn").iterdir()) == ["dgmrl", "ppo"]
+    fresh = load_campaign(file, storage=tmp_path / "empty")
+    assert [s.committed for s in campaign_status(fresh)] == [committed / "left_turn" / m / "seed0" for m in ("dgmrl", "ppo")]
+    assert main(["campaign", "export", str(file), "--storage", str(reference.storage), "--to", str(tmp_path / "to"),
+                 "--only", "left_turn/ppo/*"]) == 0
+    assert [p.name for p in (tmp_path / "to" / "left_turn").iterdir()] == ["ppo"]
+    assert "exported 1 of 1 runs" in capsys.readouterr().out
+
+
+@pytest.mark.slow
 def test_a_committed_export_counts_as_done_unless_reproducing(reference, tmp_path, monkeypatch, capsys):
     committed = tmp_path / "committed"
     export_campaign(reference, committed)

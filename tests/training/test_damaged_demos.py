@@ -65,7 +65,7 @@ def test_a_truncated_pushed_demos_file_is_set_aside_and_recorded_again(data_dir,
 
 
 def test_demos_whose_arrays_are_damaged_are_recorded_again_before_the_prior_is_keyed(data_dir, monkeypatch, capsys):
-    config = load_config("dgmrl", {"scenario": "left_turn"})
+    config = load_config("dgmrl", {"scenario": "left_turn", "prior": {"pushed_episodes": 0}})
     path = pipeline.demos_path("left_turn", pipeline.env_kwargs_of(config))
     _corrupted_arrays(path, config["prior"]["demo_episodes"])
     monkeypatch.setattr(pipeline, "record_demos", lambda scenario, episodes, out, **kw: _demo_file(out, episodes))
@@ -78,7 +78,7 @@ def test_demos_whose_arrays_are_damaged_are_recorded_again_before_the_prior_is_k
 
     monkeypatch.setattr(pipeline, "train_prior", lambda *a, **kw: Fitted())
     monkeypatch.setattr(pipeline, "COMMITTED_DIR", data_dir / "no_committed")
-    _, cached, metrics = pipeline._ensure_prior(config, "cpu", progress=False)
+    _, cached, metrics = pipeline.ensure_prior(config, "cpu", progress=False)
     assert cached.read_bytes() == b"prior" and metrics["key"] == pipeline.prior_key(config, path)
     assert path.with_name(path.name + ".damaged").is_file()
     _one_damaged_line(capsys, path)

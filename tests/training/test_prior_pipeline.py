@@ -104,3 +104,52 @@ def test_other_observation_settings_record_their_own_demonstrations(data_dirs):
     assert load_demos(pushed[0])["adjacency"].shape[2:] == (6, 6)
     assert not pipeline.demos_path("roundabout_easy").exists()
     assert prior.spec["node_features"][0][1] == 6
+
+
+def test_priors_of_one_scenario_fit_side_by_side_and_one_prior_is_fitted_once(data_dirs, monkeypatch):
+    """A fit holds its own prior's lock, not the scenario's: a prior of other settings is found or
+    fitted while the first is still fitting, and a second run of the first waits for it and then
+    finds it cached instead of fitting it again."""
+    import threading
+
+    def record(scenario, episodes, out, **kw):
+        save_demos(out, [{"actions": [np.zeros(2, np.float32)] * 3}] * episodes, {"seed": 0, "episodes": episodes})
+
+    class Fitted:
+        def __init__(self):
+            self.fit_metrics = {"chosen_round": 0, "train_traffic_success": 1.0}
+
+        def save(self, out):
+            out.write_bytes(b"prior")
+
+    class Loaded:
+        @staticmethod
+        def load(path, device="cpu"):
+            return Fitted()
+
+    first_started, release, fits = threading.Event(), threading.Event(), []
+
+    def train_prior(config, device, progress):
+        fits.append(config["prior"]["label_noise"])
+        if config["prior"]["label_noise"] == 0.05:  # the first prior: a long fit
+            first_started.set()
+            assert release.wait(30)
+        return Fitted()
+
+    monkeypatch.setattr(pipeline, "record_demos", record)
+    monkeypatch.setattr(pipeline, "train_prior", train_prior)
+    monkeypatch.setattr(pipeline, "ExpertPrior", Loaded)
+    first, other = (tiny_config(**{"prior.pushed_episodes": 0, "prior.label_noise": noise}) for noise in (0.05, 0.01))
+    results = {}
+    threads = [threading.Thread(target=lambda: results.setdefault("first", pipeline.ensure_prior(first, progress=False)))]
+    threads[0].start()
+    assert first_started.wait(30)
+    other_path = pipeline.ensure_prior(other, progress=False)[1]  # would wait for the first's fit under one lock
+    assert threads[0].is_alive() and fits == [0.05, 0.01]
+    threads.append(threading.Thread(target=lambda: results.setdefault("again", pipeline.ensure_prior(first, progress=False))))
+    threads[1].start()
+    release.set()
+    for thread in threads:
+        thread.join(30)
+    assert results["first"][1] == results["again"][1] != other_path
+    assert fits == [0.05, 0.01]  # the second run of the first prior found it cached

@@ -200,8 +200,11 @@ def demonstration_files(config: dict, progress: bool = True) -> list[tuple[Path,
 
 
 def demonstration_datasets(config: dict, progress: bool = True) -> list[dict[str, np.ndarray]]:
-    """The arrays of demonstration_files, each cut to the episodes the config uses."""
-    return [load_demos(path, episodes=episodes) for path, episodes in demonstration_files(config, progress)]
+    """The arrays of demonstration_files, each cut to the episodes the config uses; any recording
+    happens under the scenario's lock, as every prior and run of the scenario shares the files."""
+    with scenario_lock(config["scenario"]):
+        files = demonstration_files(config, progress)
+    return [load_demos(path, episodes=episodes) for path, episodes in files]
 
 
 def train_prior(config: dict, device: str = "cpu", progress: bool = True):
@@ -262,21 +265,17 @@ def ensure_prior(config: dict, device: str = "cpu", progress: bool = True) -> tu
 
 
 def keyed_demonstrations(config: dict, progress: bool = True) -> str:
-    """The key of this config's prior, its demonstrations recorded first where missing or damaged
-    (and, if the prior has still to be fitted, the pushed ones it learns from too)."""
+    """The key of this config's prior, its expert demonstrations recorded first where missing or damaged."""
     scenario = config["scenario"]
     demos = ensure_demos(scenario, config["prior"]["demo_episodes"], env_kwargs_of(config),
                          seed=config["prior"]["seed"], progress=progress)
     try:
-        key = prior_key(config, demos)
+        return prior_key(config, demos)
     except DAMAGED_NPZ as exc:  # readable index, damaged arrays: only reading them all shows it
         set_aside_damaged(demos, exc)
         demos = ensure_demos(scenario, config["prior"]["demo_episodes"], env_kwargs_of(config),
                              seed=config["prior"]["seed"], progress=progress)
-        key = prior_key(config, demos)
-    if _existing_prior(config, key) is None:
-        demonstration_files(config, progress)
-    return key
+        return prior_key(config, demos)
 
 
 def _existing_prior(config: dict, key: str) -> Path | None:
@@ -284,8 +283,12 @@ def _existing_prior(config: dict, key: str) -> Path | None:
     committed = COMMITTED_DIR / config["scenario"] / "prior.pt"
     if committed.is_file() and load_checkpoint(committed).get("fit_metrics", {}).get("key") == key:
         return committed
-    cached = DATA_DIR / config["scenario"] / f"prior_{key}.pt"
+    cached = _cached_prior(config, key)
     return cached if cached.is_file() else None
+
+
+def _cached_prior(config: dict, key: str) -> Path:
+    return DATA_DIR / config["scenario"] / f"prior_{key}.pt"
 
 
 def _find_or_fit_prior(config: dict, key: str, device: str, progress: bool) -> tuple[Any, Path, dict]:
@@ -293,7 +296,7 @@ def _find_or_fit_prior(config: dict, key: str, device: str, progress: bool) -> t
     if found is not None:
         prior = ExpertPrior.load(found, device=device)
         return prior, found, prior.fit_metrics
-    cached = DATA_DIR / config["scenario"] / f"prior_{key}.pt"
+    cached = _cached_prior(config, key)
     prior = train_prior(config, device, progress)
     prior.fit_metrics["key"] = key
     prior.save(cached)

@@ -243,3 +243,14 @@ def select_runs(campaign: Campaign, patterns: list[str] | None) -> Campaign:
 def campaign_roots(files: list[str] | None) -> list[Path]:
     """The run folders (storage) of campaign files, for bench and plot."""
     return [load_campaign(f).storage for f in files or []]
+
+
+def committed_roots() -> list[Path]:
+    """The `committed:` folders of the campaign files in experiments/campaigns/ other than
+    checkpoints/ (where a campaign may keep its runs' records without their weights), for bench."""
+    roots: list[Path] = []
+    for path in sorted(CAMPAIGNS_DIR.glob("*.yaml")):
+        folder = load_campaign(path).committed
+        if folder != CHECKPOINTS_DIR and folder not in roots:
+            roots.append(folder)
+    return roots

@@ -175,6 +175,38 @@ def evaluate_run(run: Path, episodes: int = 200, workers: int = 2, seed: int = 0
     return results, config
 
 
+def recorded_episodes(csv_path: Path, meta_path: Path, scenario: str, seeds: list[int]) -> list[EpisodeResult]:
+    """Episodes `seeds` of a record's stored test evaluation (csv, json) on `scenario`, with no
+    weights to check them against: the record must be of the scenario's files as they are now
+    and hold every seed asked for, else a UserInputError says what it lacks."""
+    try:
+        meta = json.loads(meta_path.read_text())
+        by_seed = {r.seed: r for r in read_eval_csv(csv_path)}
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise UserInputError(f"{display(csv_path)}: not a readable record of test episodes ({exc})") from None
+    if not isinstance(meta, dict) or meta.get("scenario") != scenario or meta.get("split") != "test":
+        raise UserInputError(f"{display(meta_path)}: not a record of {scenario}'s test episodes")
+    if meta.get("scenario_sha") != scenario_digest(scenario):
+        raise UserInputError(f"{display(meta_path)}: recorded on other files of {scenario} than this checkout's "
+                             "(its network or traffic changed since)")
+    missing = [s for s in seeds if s not in by_seed]
+    if missing:
+        raise UserInputError(f"{display(csv_path)}: holds {len(seeds) - len(missing)} of the {len(seeds)} test "
+                             f"episodes asked for (no weights here to drive the others)")
+    return [by_seed[s] for s in seeds]
+
+
+def recorded_run_episodes(run: Path, episodes: int = 200, seed: int = 0) -> tuple[list[EpisodeResult], dict]:
+    """(test episodes seed .. seed + episodes - 1, config) of a run's record: config.yaml and the
+    eval.csv / eval.json its export wrote, kept where the weights are not (a campaign whose
+    `committed:` folder keeps records only)."""
+    config = read_yaml(run / "config.yaml")
+    if not isinstance(config, dict) or not isinstance(config.get("scenario"), str):
+        raise UserInputError(f"{display(run / 'config.yaml')}: not a run's config (no scenario)")
+    seeds = list(range(seed, seed + episodes))
+    return recorded_episodes(run / "eval.csv", run / "eval.json", config["scenario"], seeds), config
+
+
 def prior_eval_key(prior: Path, scenario: str, split: str = "test") -> EvalKey:
     """The store key of a prior.pt driving alone on a split of a scenario."""
     get_scenario(scenario).seed_range(split)

@@ -1,4 +1,6 @@
-"""Finding trained runs: <root>/<scenario>/<method>/<seed folder>/ with a config.yaml and a checkpoint."""
+"""Finding trained runs: <root>/<scenario>/<method>/<seed folder>/ with a config.yaml and a checkpoint,
+and (on request) runs' records: a config.yaml and stored test episodes (eval.csv, eval.json) without
+the weights."""
 from __future__ import annotations
 
 import os
@@ -16,6 +18,7 @@ class RunRef:
     scenario: str
     seed_name: str
     path: Path
+    record: bool = False  # no weights here: only the config and the test episodes its export stored
 
 
 @dataclass
@@ -61,11 +64,17 @@ def _broken(run: Path) -> str | None:
     return None
 
 
-def find_runs(roots: list[Path], unreadable: list[Unreadable] | None = None) -> list[RunRef]:
+def _is_record(run: Path) -> bool:
+    return all((run / name).is_file() for name in ("config.yaml", "eval.csv", "eval.json"))
+
+
+def find_runs(roots: list[Path], unreadable: list[Unreadable] | None = None, records: bool = False) -> list[RunRef]:
     """Every trained run folder under the roots (<root>/<scenario>/<method>/<seed>/checkpoints/*.pt);
     a run also under an earlier root (e.g. a campaign's run and its export) counts once, the first.
-    `unreadable`, if given, gets each folder there that looks like a run but cannot be read
-    (a checkpoint without its config.yaml, a folder it may not list), so that none goes unmentioned."""
+    With `records`, also the folders that keep a run's record without its weights (RunRef.record),
+    where no root has that run's weights. `unreadable`, if given, gets each folder there that looks
+    like a run but cannot be read (a checkpoint without its config.yaml, a folder it may not list),
+    so that none goes unmentioned."""
     found: dict[tuple[str, str, str], RunRef] = {}
     for root in roots:
         if not root.is_dir():
@@ -76,7 +85,12 @@ def find_runs(roots: list[Path], unreadable: list[Unreadable] | None = None) -> 
                     ck = run / "checkpoints"
                     if (run / "config.yaml").is_file() and any((ck / n).is_file() for n in CHECKPOINT_NAMES):
                         ref = RunRef(method=method.name, scenario=scenario.name, seed_name=run.name, path=run)
-                        found.setdefault((ref.scenario, ref.method, ref.seed_name), ref)
+                        key = (ref.scenario, ref.method, ref.seed_name)
+                        if key not in found or found[key].record:
+                            found[key] = ref
                     elif unreadable is not None and (why := _broken(run)):
                         unreadable.append(Unreadable(run, f"broken run folder: {why}", method.name, scenario.name))
+                    elif records and _is_record(run):
+                        ref = RunRef(method.name, scenario.name, run.name, run, record=True)
+                        found.setdefault((ref.scenario, ref.method, ref.seed_name), ref)
     return list(found.values())

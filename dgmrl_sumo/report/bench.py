@@ -15,6 +15,9 @@ A run that cannot be evaluated (a broken checkpoint) is reported on one line and
 Where a method has several seeds, its cell also gives the standard deviation of the seeds' success
 rates (population std, as the bands of `make plot`). `--campaign FILE` adds a campaign's run
 folders; a <scenario>/<method>/<seed> found in several roots counts once, from the first root.
+The `committed:` folders of experiments/campaigns/ that keep runs' records without their weights
+(results/ablations_gate/) are read too: such a run is listed from the test episodes its export stored,
+where the scenario's files are still those they were driven on, and bench.md names it.
 """
 from __future__ import annotations
 
@@ -26,12 +29,12 @@ from pathlib import Path
 
 from tqdm import tqdm
 
-from dgmrl_sumo.campaign.spec import campaign_roots
+from dgmrl_sumo.campaign.spec import campaign_roots, committed_roots
 from dgmrl_sumo.core.errors import UserInputError, WorkerFailed
 from dgmrl_sumo.core.files import atomic_write_text, check_writable
 from dgmrl_sumo.core.paths import CHECKPOINTS_DIR, EXPERIMENTS_DIR, PROJECT_ROOT, display
 from dgmrl_sumo.drivers.reference import BENCHMARK_DRIVERS
-from dgmrl_sumo.evaluation.evaluate import evaluate_prior, evaluate_run
+from dgmrl_sumo.evaluation.evaluate import evaluate_prior, evaluate_run, recorded_episodes, recorded_run_episodes
 from dgmrl_sumo.evaluation.runs import Unreadable, default_roots, find_runs
 from dgmrl_sumo.evaluation.stats import (
     MIN_SEEDS_FOR_IQM,
@@ -51,6 +54,9 @@ BENCH_COLUMNS = ["method", "scenario", "episodes", "success_rate", "success_std"
 TABLE1_METHODS = {"gail": "GAIL", "ppo": "PPO", "sac_lstm": "SAC", "eprl": "EPRL", "dgmrl": "DGMRL"}
 TABLE2_METHODS = {"dgmrl_gcn": "GCN", "dgmrl_gcn_gru": "GCN+GRU", "dgmrl": "STC-DGNN"}
 TABLE3_METHODS = {"dgmrl_concat": "Concat", "dgmrl": "Attention"}
+#: Tables II and III under the gate recipe: the ablated encoder is the gated prior's (GCN: prior_gate's shared prior)
+TABLE2_GATE_METHODS = {"prior_gate": "GCN", "dgmrl_gcn_gru_gate": "GCN+GRU", "dgmrl_gate": "STC-DGNN"}
+TABLE3_GATE_METHODS = {"dgmrl_concat_gate": "Concat", "dgmrl_gate": "Attention"}
 ABLATION_SCENARIOS = ("left_turn", "roundabout_hard")  # the paper's Tables II and III
 PRIOR_ROW = "prior"  # a scenario's committed expert prior, driving alone
 #: methods beside the paper's in Table I, shown where they have runs (no "make train" hint where they have none)
@@ -118,12 +124,14 @@ def format_markdown(rows: list[dict], episodes: int, paired: list[PairedComparis
                     overall: dict[str, dict] | None = None, skipped: list[str] | None = None,
                     versus: list[tuple[str, PairedComparison, dict[str, PairedComparison]]] | None = None,
                     vs_prior: list[tuple[PairedComparison, float, float]] | None = None,
-                    csv_path: Path | None = None, broken: set[tuple[str, str]] | None = None) -> str:
+                    csv_path: Path | None = None, broken: set[tuple[str, str]] | None = None,
+                    records: list[str] | None = None) -> str:
     """bench.md: our tables (with reference drivers and not-trained rows), the paired comparisons
     with constant_speed, of DGMRL with EPRL (`versus`) and of each KL run with its prior (`vs_prior`:
     the comparison, the run's and the prior's success rates over the paired seeds), IQMs (`overall`: per method over scenarios), the paper's figures and the
     runs that could not be evaluated (`skipped`, one line each; `broken`: their (method, scenario),
-    whose cells say so unless another seed was evaluated); `csv_path`: the bench.csv it goes with."""
+    whose cells say so unless another seed was evaluated), the runs listed from their records
+    (`records`, their folders); `csv_path`: the bench.csv it goes with."""
     broken = broken or set()
     by_key = {(r["method"], r["scenario"]): r for r in rows}
     scenarios = scenario_names()
@@ -184,15 +192,24 @@ def format_markdown(rows: list[dict], episodes: int, paired: list[PairedComparis
                          f"{prior_rate:.3f} | {c.wins} | {c.losses} | {c.p_value:.2g} |")
         lines.append("")
     lines += _iqm_section(rows, overall or {})
-    for title, table in (("Table II: graph encoder (ours)", TABLE2_METHODS), ("Table III: fusion (ours)", TABLE3_METHODS)):
-        scen = [s for s in ABLATION_SCENARIOS if s in scenarios]
-        if not any((m, s) in by_key for m in table for s in scen if m != "dgmrl"):
-            lines += [f"## {title}", "", "No ablation runs yet: " + ", ".join(
-                f"`make train SCEN={s} ALGO={m}`" for m in table if m != "dgmrl" for s in scen) + ".", ""]
+    scen = [s for s in ABLATION_SCENARIOS if s in scenarios]
+    tables = (("Table II: graph encoder (ours)", TABLE2_METHODS, "dgmrl", True),
+              ("Table III: fusion (ours)", TABLE3_METHODS, "dgmrl", True),
+              ("Table II under the gate recipe: the gated prior's graph encoder (not in the paper)",
+               TABLE2_GATE_METHODS, "dgmrl_gate", False),
+              ("Table III under the gate recipe: the gated prior's fusion (not in the paper)",
+               TABLE3_GATE_METHODS, "dgmrl_gate", False))
+    for title, table, full_model, hint in tables:
+        ablated = [m for m in table if m != full_model]
+        if not any((m, s) in by_key or (m, s) in broken for m in ablated for s in scen):
+            if hint:
+                lines += [f"## {title}", "", "No ablation runs yet: " + ", ".join(
+                    f"`make train SCEN={s} ALGO={m}`" for m in ablated for s in scen) + ".", ""]
             continue
         lines += [f"## {title}", "", "| variant | " + " | ".join(scen) + " |", "|---|" + "---|" * len(scen)]
         for m, label in table.items():
-            lines.append(f"| {label} | " + " | ".join(_fmt_rate(by_key.get((m, s)), (m, s) in broken)
+            shown = label if hint else f"{label} (`{m}`)"
+            lines.append(f"| {shown} | " + " | ".join(_fmt_rate(by_key.get((m, s)), (m, s) in broken)
                                                      for s in scen) + " |")
         lines.append("")
     lines += ["## The paper's figures (SMARTS simulator, not ours)", "",
@@ -209,6 +226,10 @@ def format_markdown(rows: list[dict], episodes: int, paired: list[PairedComparis
         lines.append("")
     if not_trained:
         lines += ["## Not trained yet", "", "Train them with:", ""] + [f"    {c}" for c in not_trained] + [""]
+    if records:
+        lines += ["## Runs listed from their records", "",
+                  "No weights of these runs are here: their rows use the test episodes their export stored "
+                  "(same seeds, same scenario files).", ""] + [f"- {r}" for r in records] + [""]
     if skipped:
         lines += ["## Runs not evaluated", ""] + [f"- {line}" for line in skipped] + [""]
     return "\n".join(lines)
@@ -245,7 +266,7 @@ def run_bench(episodes: int = 200, workers: int = 2, roots: list[Path] | None = 
     """Evaluate every run found plus the reference drivers; write results/bench.{csv,md}."""
     if episodes < 1:
         raise UserInputError(f"--episodes: must be >= 1, got {episodes}")
-    roots = roots or default_roots()
+    roots = roots or default_roots() + committed_roots()
     out_dir = check_writable(out_dir or PROJECT_ROOT / "results", "--out", folder=True)
     reference = {**reference_episodes(episodes, workers, progress),
                  **prior_episodes(episodes, workers, progress)} if with_reference else {}
@@ -253,25 +274,31 @@ def run_bench(episodes: int = 200, workers: int = 2, roots: list[Path] | None = 
     groups: dict[tuple[str, str], dict[str, list[EpisodeResult]]] = {}  # (method, scenario) -> seed folder -> episodes
     own_priors: dict[tuple[str, str], dict[str, list[EpisodeResult]]] = {}  # the same, of each run's prior.pt
     unreadable: list[Unreadable] = []
-    runs = find_runs(roots, unreadable)
+    runs = find_runs(roots, unreadable, records=True)
     skipped = [_skip(u.line()) for u in unreadable]  # named, not left to look "not trained"
     broken = {(u.method, u.scenario) for u in unreadable if u.method}
+    records = []
     for ref in runs:
         try:
-            results, _ = evaluate_run(ref.path, episodes=episodes, workers=workers, progress=progress)
+            results = (recorded_run_episodes(ref.path, episodes)[0] if ref.record else
+                       evaluate_run(ref.path, episodes=episodes, workers=workers, progress=progress)[0])
         except (UserInputError, WorkerFailed, OSError) as exc:  # one broken run must not hide the others
             reason = f"cannot be read ({exc.strerror or exc})" if isinstance(exc, OSError) else str(exc)
-            skipped.append(_skip(f"{display(ref.path)}: {reason}"))
+            skipped.append(_skip(f"{display(ref.path)}: {reason}" if display(ref.path) not in reason else reason))
             broken.add((ref.method, ref.scenario))
             continue
         groups.setdefault((ref.method, ref.scenario), {})[ref.seed_name] = results
-        prior = ref.path / "prior.pt"
-        if prior.is_file():
+        if ref.record:
+            records.append(display(ref.path))
+        prior, prior_record = ref.path / "prior.pt", ref.path / "prior_eval.csv"
+        if prior.is_file() or (ref.record and prior_record.is_file()):
             try:
-                own_priors.setdefault((ref.method, ref.scenario), {})[ref.seed_name] = evaluate_prior(
-                    prior, ref.scenario, episodes, workers, progress)
+                own_priors.setdefault((ref.method, ref.scenario), {})[ref.seed_name] = (
+                    evaluate_prior(prior, ref.scenario, episodes, workers, progress) if prior.is_file() else
+                    recorded_episodes(prior_record, prior_record.with_suffix(".json"), ref.scenario,
+                                      list(range(episodes))))
             except (UserInputError, WorkerFailed) as exc:
-                named = str(exc) if display(prior) in str(exc) else f"{display(prior)}: {exc}"
+                named = str(exc) if display(prior.parent) in str(exc) else f"{display(prior)}: {exc}"
                 skipped.append(_skip(named))
     per_seed = {key: list(seeds.values()) for key, seeds in sorted(groups.items())}
     rows += [aggregate(m, s, runs) for (m, s), runs in per_seed.items()]
@@ -293,7 +320,7 @@ def run_bench(episodes: int = 200, workers: int = 2, roots: list[Path] | None = 
                  aggregate(PRIOR_ROW, s, list(priors.values()))["success_rate"])
                 for (m, s), priors in sorted(own_priors.items()) if priors]
     csv_path, md_path = write_results(rows, out_dir, episodes, paired, overall=overall, skipped=skipped,
-                                      versus=versus, vs_prior=vs_prior, broken=broken)
+                                      versus=versus, vs_prior=vs_prior, broken=broken, records=records)
     if progress:
         print(f"wrote {display(csv_path)} and {display(md_path)}")
     return rows
@@ -307,7 +334,7 @@ def given_roots(runs: list[str] | None, campaigns: list[str] | None = None) -> l
             raise UserInputError(f"--runs {r}: no such folder")
     roots = [Path(r) for r in runs] if runs else None
     if campaigns:
-        roots = campaign_roots(campaigns) + (roots or default_roots())
+        roots = campaign_roots(campaigns) + (roots or default_roots() + committed_roots())
     return roots
 
 

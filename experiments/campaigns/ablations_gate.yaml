@@ -7,9 +7,9 @@
 #   make campaign CAMPAIGN=ablations_gate PARALLEL=2
 # Exports go to results/ablations_gate/, where git keeps each run's record (config, training log,
 # validation history, test episodes) and ignores its weights (*.pt: a prior of its own and a gate,
-# about 18 MB a run), which the repository's size budget has no room for; `make bench` therefore
-# lists these runs only where their weights are (runs/, or a machine that exported them), and on a
-# fresh clone `campaign status` shows them pending (a record without its checkpoint is not a done run).
+# about 18 MB a run), which the repository's size budget has no room for; `make bench` lists these
+# runs from their records where no weights are (the test episodes stored at export), and on a fresh
+# clone `campaign status` shows them pending (a record without its checkpoint is not a done run).
 # Keys as in paper.yaml.
 description: Tables II-III under the gate recipe (GCN+GRU and Concat priors), seed 0 (50k steps)
 storage: runs/campaigns/ablations_gate

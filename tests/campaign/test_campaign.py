@@ -23,11 +23,12 @@ import dgmrl_sumo.campaign.runner as runner
 import dgmrl_sumo.evaluation.evaluate as evaluate
 from dgmrl_sumo.agents.common import load_checkpoint
 from dgmrl_sumo.campaign.runner import export_campaign, run_campaign
-from dgmrl_sumo.campaign.spec import load_campaign, select_runs
+from dgmrl_sumo.campaign.spec import committed_roots, load_campaign, select_runs
 from dgmrl_sumo.campaign.status import campaign_status, same_settings
 from dgmrl_sumo.campaign.worker import read_state
 from dgmrl_sumo.cli import main
 from dgmrl_sumo.core.errors import UserInputError
+from dgmrl_sumo.core.paths import PROJECT_ROOT
 from dgmrl_sumo.evaluation.runs import default_roots, find_runs
 from dgmrl_sumo.evaluation.stats import aggregate
 from dgmrl_sumo.report.bench import _fmt_rate, given_roots
@@ -305,7 +306,8 @@ def test_bench_gives_mean_and_std_over_seeds_and_counts_a_run_once(tmp_path):
 
 def test_bench_and_plot_read_a_campaigns_runs_first(tmp_path):
     path = tiny_campaign(tmp_path)
-    assert given_roots(None, [str(path)]) == [tmp_path / "runs"] + default_roots()
+    assert given_roots(None, [str(path)]) == [tmp_path / "runs"] + default_roots() + committed_roots()
+    assert PROJECT_ROOT / "results" / "ablations_gate" in committed_roots()  # its records, for bench
     (tmp_path / "mine").mkdir()
     assert given_roots([str(tmp_path / "mine")], [str(path)]) == [tmp_path / "runs", tmp_path / "mine"]
 

@@ -151,7 +151,11 @@ def _base_file(name, path: Path) -> Path:
     profile = EXPERIMENTS_DIR / "profiles" / f"{name}.yaml"
     if isinstance(name, str) and profile.is_file() and not (EXPERIMENTS_DIR / f"{name}.yaml").is_file():
         return profile
-    return method_file(name, f"{display(path)}: extends: {{!r}} is neither a method nor a profile")
+    if isinstance(name, str) and name not in RESERVED_FILES and (EXPERIMENTS_DIR / f"{name}.yaml").is_file():
+        return EXPERIMENTS_DIR / f"{name}.yaml"
+    profiles = sorted(p.stem for p in (EXPERIMENTS_DIR / "profiles").glob("*.yaml"))
+    raise UserInputError(f"{display(path)}: extends: {name!r} is neither a method nor a profile (methods: "
+                         f"{', '.join(available_algos())}; profiles: {', '.join(profiles) or 'none'})")
 
 
 def method_chain(algo: str) -> list[tuple[Path, dict]]:

@@ -95,6 +95,9 @@ def test_a_method_file_extends_several_bases_and_profiles(experiments_dir):
     assert (child["prior"]["members"], child["prior"]["epochs"]) == (4, 2)  # base once, before mid
     assert [p.name for p, _ in method_chain("child")] == ["base.yaml", "mid.yaml", "short.yaml", "child.yaml"]
     assert "short" not in available_algos()
+    (experiments_dir / "typo.yaml").write_text("extends: [base, shrot]\n")
+    with pytest.raises(UserInputError, match=r"typo.yaml: extends: 'shrot' is neither .*profiles: short\)"):
+        load_config("typo")
 
 
 def test_validation_methods_share_one_select_profile():

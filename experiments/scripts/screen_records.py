@@ -13,6 +13,7 @@ the test split's (episode_traffic_seed) and the time to the goal is the episode'
 """
 from __future__ import annotations
 
+import argparse
 import csv
 import json
 import math
@@ -92,6 +93,7 @@ def write_record(scenario: str, seed: int, name: str) -> Path:
 
 
 def main() -> int:
+    argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter).parse_args()
     for (scenario, seed), name in RUNS.items():
         out = write_record(scenario, seed, name)
         print(f"{display(out)}: from {display(SCREEN_DIR / name)}")

@@ -7,7 +7,9 @@ started, interrupted, or trained and waiting for its evaluation).
 A run the storage does not hold done also counts as done when the campaign's `committed` folder
 (checkpoints/ by default) holds its export with the same settings and a full evaluation: so a fresh
 clone shows the committed runs done, and `campaign run` does not train them again unless asked
-(`--reproduce`).
+(`--reproduce`). An export kept as a record only (config and test episodes without the weights, as
+results/ablations_gate/ keeps them) does not make a run done: it stays pending, with the record's
+test success and a note naming it.
 """
 from __future__ import annotations
 
@@ -23,6 +25,7 @@ from dgmrl_sumo.core.files import atomic_write_text
 from dgmrl_sumo.core.paths import display
 from dgmrl_sumo.core.runlock import holder, is_held
 from dgmrl_sumo.core.yamlfile import read_yaml
+from dgmrl_sumo.evaluation.evaluate import recorded_run_episodes
 from dgmrl_sumo.training.resume_point import read_resume_point
 from dgmrl_sumo.training.validation import EVALUATIONS_FILE, best_evaluation, read_evaluations
 
@@ -104,6 +107,19 @@ def committed_export(spec: RunSpec, committed: Path) -> tuple[Path, list] | None
     return (folder, tested) if tested else None
 
 
+def committed_record(spec: RunSpec, committed: Path) -> tuple[Path, list] | None:
+    """(folder, test episodes) of the run's record under `committed` (its export without weights), if
+    it has the campaign's settings for the run and all its test episodes, on the scenario as it is."""
+    folder = committed / spec.scenario / spec.method / spec.run_dir.name
+    try:
+        ran = read_yaml(folder / "config.yaml")
+        if not isinstance(ran, dict) or not same_settings(ran, spec.config):
+            return None
+        return folder, recorded_run_episodes(folder, spec.eval_episodes)[0]
+    except (UserInputError, OSError):  # no record there, or not one to trust
+        return None
+
+
 def _success(tested: list) -> float:
     return sum(r.success for r in tested) / len(tested)
 
@@ -150,6 +166,9 @@ def run_status(spec: RunSpec, committed: Path | None = None) -> RunStatus:
         status.note = "interrupted; resumes from checkpoints/last.pt"
         if resume_point and logged_steps > resume_point[0]:
             status.note += f" (the log's last {logged_steps - resume_point[0]} steps are redone)"
+    elif committed is not None and (record := committed_record(spec, committed)):
+        status.test_success = _success(record[1])
+        status.note = f"a record is committed, not the weights: {display(record[0])}"
     return status
 
 

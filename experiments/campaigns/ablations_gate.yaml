@@ -9,7 +9,8 @@
 # validation history, test episodes) and ignores its weights (*.pt: a prior of its own and a gate,
 # about 18 MB a run), which the repository's size budget has no room for; `make bench` lists these
 # runs from their records where no weights are (the test episodes stored at export), and on a fresh
-# clone `campaign status` shows them pending (a record without its checkpoint is not a done run).
+# clone `campaign status` shows them pending, noting the record and its test success (a record
+# without its checkpoint is not a done run).
 # Keys as in paper.yaml.
 description: Tables II-III under the gate recipe (GCN+GRU and Concat priors), seed 0 (50k steps)
 storage: runs/campaigns/ablations_gate

@@ -28,7 +28,7 @@ from dgmrl_sumo.campaign.status import campaign_status, same_settings
 from dgmrl_sumo.campaign.worker import read_state
 from dgmrl_sumo.cli import main
 from dgmrl_sumo.core.errors import UserInputError
-from dgmrl_sumo.core.paths import PROJECT_ROOT
+from dgmrl_sumo.core.paths import PROJECT_ROOT, display
 from dgmrl_sumo.evaluation.runs import default_roots, find_runs
 from dgmrl_sumo.evaluation.stats import aggregate
 from dgmrl_sumo.report.bench import _fmt_rate, given_roots
@@ -141,6 +141,12 @@ def test_a_committed_export_counts_as_done_unless_reproducing(reference, tmp_pat
     assert [s.state for s in campaign_status(longer)] == ["pending", "pending"]  # other settings: another run
     (committed / "left_turn" / "ppo" / "seed0" / "eval.csv").unlink()
     assert [s.state for s in campaign_status(fresh)] == ["done", "pending"]  # an export not evaluated in full
+    record = committed / "left_turn" / "dgmrl" / "seed0"
+    for weights in (record / "checkpoints").iterdir():  # what a campaign that commits records keeps
+        weights.unlink()
+    dgmrl = campaign_status(fresh)[0]
+    assert (dgmrl.state, dgmrl.committed) == ("pending", None) and display(record) in dgmrl.note
+    assert dgmrl.test_success is not None and dgmrl.test_success == campaign_status(reference)[0].test_success
 
 
 def test_settings_match_across_machines_and_keys_added_since():

@@ -93,15 +93,21 @@ def _complete_evaluation(run_dir: Path, episodes: int) -> list | None:
         return None
 
 
-def committed_export(spec: RunSpec, committed: Path) -> tuple[Path, list] | None:
-    """(folder, test episodes) of the run's export under `committed`, if it has the campaign's
-    settings for the run and all its test episodes."""
+def _matching_export(spec: RunSpec, committed: Path) -> Path | None:
+    """The run's folder under `committed`, if its config.yaml has the campaign's settings for the run."""
     folder = committed / spec.scenario / spec.method / spec.run_dir.name
     try:
         ran = read_yaml(folder / "config.yaml")
     except (UserInputError, OSError):  # no export there, or not a readable one: not this run's
         return None
-    if not isinstance(ran, dict) or not same_settings(ran, spec.config):
+    return folder if isinstance(ran, dict) and same_settings(ran, spec.config) else None
+
+
+def committed_export(spec: RunSpec, committed: Path) -> tuple[Path, list] | None:
+    """(folder, test episodes) of the run's export under `committed`, if it has the campaign's
+    settings for the run and all its test episodes."""
+    folder = _matching_export(spec, committed)
+    if folder is None:
         return None
     tested = _complete_evaluation(folder, spec.eval_episodes)
     return (folder, tested) if tested else None
@@ -110,13 +116,12 @@ def committed_export(spec: RunSpec, committed: Path) -> tuple[Path, list] | None
 def committed_record(spec: RunSpec, committed: Path) -> tuple[Path, list] | None:
     """(folder, test episodes) of the run's record under `committed` (its export without weights), if
     it has the campaign's settings for the run and all its test episodes, on the scenario as it is."""
-    folder = committed / spec.scenario / spec.method / spec.run_dir.name
+    folder = _matching_export(spec, committed)
+    if folder is None:
+        return None
     try:
-        ran = read_yaml(folder / "config.yaml")
-        if not isinstance(ran, dict) or not same_settings(ran, spec.config):
-            return None
         return folder, recorded_run_episodes(folder, spec.eval_episodes)[0]
-    except (UserInputError, OSError):  # no record there, or not one to trust
+    except (UserInputError, OSError):  # not a record to trust
         return None
 
 

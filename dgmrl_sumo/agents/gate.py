@@ -39,6 +39,8 @@ from dgmrl_sumo.envs.spec import decision_kwargs_of
 FORMAT = "dgmrl_sumo.gate/1"
 OPTION_ACTIONS = {"stop": np.array([-1.0, 0.0], np.float32), "go": np.array([1.0, 0.0], np.float32)}
 OPTIONS = ("follow", *OPTION_ACTIONS)
+# What `follow` drives: the prior's mixture mean (eq. 11), or that with the slowest member's speed.
+FOLLOW_ACTIONS = ("mixture_mean", "slowest_member")
 
 
 @dataclass
@@ -53,6 +55,7 @@ class GateConfig(ConfigSection):
     hidden: int = 256
     override_cost: float = 0.01
     time_aware: bool = False
+    follow_action: str = "mixture_mean"
     gamma: float = 0.99
     n_step: int = 4
     lr: float = 3.0e-4
@@ -71,6 +74,9 @@ class GateConfig(ConfigSection):
                 or any(o not in OPTIONS for o in self.options):
             raise UserInputError(f"gate.options: must start with follow and name each of {', '.join(OPTIONS)} "
                                  f"at most once, got {list(self.options)}")
+        if self.follow_action not in FOLLOW_ACTIONS:
+            raise UserInputError(f"gate.follow_action: must be one of {', '.join(FOLLOW_ACTIONS)}, "
+                                 f"got {self.follow_action!r}")
         for name in ("hold", "heads", "hidden", "n_step", "batch_size", "buffer_size"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
@@ -99,7 +105,11 @@ def check_gate_run(config: dict) -> None:
 
 
 class PriorFeatures:
-    """The prior's mixture-mean action and the gate's input features for one observation.
+    """The prior's action and the gate's input features for one observation.
+
+    The action is the mixture mean, or with `follow_action="slowest_member"` the mixture mean with
+    the speed of the member that asks for the lowest: members that disagree about going are not
+    averaged into a half-speed approach. The features are the same either way.
 
     Inside `remembering()` the output for an observation seen before (in this block or an earlier
     one) is the one kept then, not recomputed. The prior is frozen and deterministic, so no result
@@ -109,8 +119,9 @@ class PriorFeatures:
 
     MEMO_LIMIT = 100_000  # observations kept (a few hundred MB of features); later ones are not
 
-    def __init__(self, prior: ExpertPrior) -> None:
+    def __init__(self, prior: ExpertPrior, follow_action: str = "mixture_mean") -> None:
         self.prior = prior.eval()
+        self.slowest_member = follow_action == "slowest_member"
         self.dim = len(prior.members) * prior.members[0].encoder.out_dim + 2 * prior.act_dim
         self._memo: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}
         self._remembering = False
@@ -145,8 +156,13 @@ class PriorFeatures:
             zs.append(z)
             means.append(mean)
             stds.append(std)
-        mean, std = mixture_moments(torch.stack(means), torch.stack(stds))
-        return mean.clamp(-1.0, 1.0).cpu().numpy(), torch.cat([*zs, mean, std], dim=-1).cpu().numpy()
+        means = torch.stack(means)
+        mean, std = mixture_moments(means, torch.stack(stds))
+        action = mean
+        if self.slowest_member:
+            action = mean.clone()
+            action[:, 0] = means[:, :, 0].min(dim=0).values
+        return action.clamp(-1.0, 1.0).cpu().numpy(), torch.cat([*zs, mean, std], dim=-1).cpu().numpy()
 
     def __call__(self, obs) -> tuple[np.ndarray, np.ndarray]:
         if not self._remembering:
@@ -296,7 +312,7 @@ def build_gate(prior: ExpertPrior, cfg: GateConfig, max_steps: int | None = None
                q_state: Mapping[str, Any] | None = None) -> Gate:
     """The gate of `cfg` over `prior` (`max_steps`: the episode length a time-aware gate's clock
     counts down); untrained (it follows the prior everywhere), or with the weights `q_state`."""
-    features = PriorFeatures(prior)
+    features = PriorFeatures(prior, cfg.follow_action)
     q = make_gate_q(features.dim + (2 if cfg.time_aware else 0), len(cfg.options), cfg.heads, cfg.hidden)
     if q_state is not None:
         q.load_state_dict(q_state)

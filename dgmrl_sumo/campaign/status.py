@@ -25,7 +25,7 @@ from dgmrl_sumo.core.files import atomic_write_text
 from dgmrl_sumo.core.paths import display
 from dgmrl_sumo.core.runlock import holder, is_held
 from dgmrl_sumo.core.yamlfile import read_yaml
-from dgmrl_sumo.evaluation.evaluate import recorded_run_episodes
+from dgmrl_sumo.evaluation.evaluate import recorded_episodes
 from dgmrl_sumo.training.resume_point import read_resume_point
 from dgmrl_sumo.training.validation import EVALUATIONS_FILE, best_evaluation, read_evaluations
 
@@ -103,24 +103,12 @@ def _matching_export(spec: RunSpec, committed: Path) -> Path | None:
     return folder if isinstance(ran, dict) and same_settings(ran, spec.config) else None
 
 
-def committed_export(spec: RunSpec, committed: Path) -> tuple[Path, list] | None:
-    """(folder, test episodes) of the run's export under `committed`, if it has the campaign's
-    settings for the run and all its test episodes."""
-    folder = _matching_export(spec, committed)
-    if folder is None:
-        return None
-    tested = _complete_evaluation(folder, spec.eval_episodes)
-    return (folder, tested) if tested else None
-
-
-def committed_record(spec: RunSpec, committed: Path) -> tuple[Path, list] | None:
-    """(folder, test episodes) of the run's record under `committed` (its export without weights), if
-    it has the campaign's settings for the run and all its test episodes, on the scenario as it is."""
-    folder = _matching_export(spec, committed)
-    if folder is None:
-        return None
+def _recorded_evaluation(spec: RunSpec, folder: Path) -> list | None:
+    """The test episodes of a matching export kept as a record (no weights), on the scenario as
+    it is; None if they are not all there."""
+    seeds = list(range(spec.eval_episodes))
     try:
-        return folder, recorded_run_episodes(folder, spec.eval_episodes)[0]
+        return recorded_episodes(folder / "eval.csv", folder / "eval.json", spec.scenario, seeds)
     except (UserInputError, OSError):  # not a record to trust
         return None
 
@@ -156,13 +144,14 @@ def run_status(spec: RunSpec, committed: Path | None = None) -> RunStatus:
     tested = _complete_evaluation(run_dir, spec.eval_episodes) if trained else None
     status = RunStatus(spec, "pending", min(steps, spec.steps), wall, success_20, _success(tested) if tested else None,
                        best_validation=_chosen_validation(run_dir))
+    export = _matching_export(spec, committed) if committed is not None and not (trained and tested) else None
     if locked:
         who = holder(run_dir) or state
         status.state, status.note = "running", f"on {who.get('host', '?')} (pid {who.get('pid', '?')})"
     elif trained and tested:
         status.state = "done"
-    elif committed is not None and (export := committed_export(spec, committed)):
-        return _from_export(spec, *export)
+    elif export and (tested_export := _complete_evaluation(export, spec.eval_episodes)):
+        return _from_export(spec, export, tested_export)
     elif state.get("state") == "failed":
         status.state, status.note = "failed", str(state.get("error") or "")
     elif trained:
@@ -171,9 +160,9 @@ def run_status(spec: RunSpec, committed: Path | None = None) -> RunStatus:
         status.note = "interrupted; resumes from checkpoints/last.pt"
         if resume_point and logged_steps > resume_point[0]:
             status.note += f" (the log's last {logged_steps - resume_point[0]} steps are redone)"
-    elif committed is not None and (record := committed_record(spec, committed)):
-        status.test_success = _success(record[1])
-        status.note = f"a record is committed, not the weights: {display(record[0])}"
+    elif export and (recorded := _recorded_evaluation(spec, export)):
+        status.test_success = _success(recorded)
+        status.note = f"a record is committed, not the weights: {display(export)}"
     return status
 
 

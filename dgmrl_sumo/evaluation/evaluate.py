@@ -137,16 +137,23 @@ def write_stored(csv_path: Path, meta_path: Path, key: EvalKey, results: dict[in
     atomic_write_text(meta_path, json.dumps(key.meta()))
 
 
-def run_eval_key(run: Path, scenario: str | None = None, split: str = "test") -> tuple[EvalKey, Path, dict]:
-    """(key, checkpoint file, config) of a run's best checkpoint on a split's traffic (test by default)."""
-
-    checkpoint = checkpoint_of_run(run)
-    config_file = run / "config.yaml"
+def read_run_config(run: Path) -> dict:
+    """The resolved config.yaml of a run folder (or of its record); a one-line error if it is
+    missing or names no scenario."""
+    config_file = Path(run) / "config.yaml"
     if not config_file.is_file():
         raise UserInputError(f"{display(config_file)}: missing (is {display(run)} a training run?)")
     config = read_yaml(config_file)
     if not isinstance(config, dict) or not isinstance(config.get("scenario"), str):
         raise UserInputError(f"{display(config_file)}: not a run's config (no scenario)")
+    return config
+
+
+def run_eval_key(run: Path, scenario: str | None = None, split: str = "test") -> tuple[EvalKey, Path, dict]:
+    """(key, checkpoint file, config) of a run's best checkpoint on a split's traffic (test by default)."""
+
+    checkpoint = checkpoint_of_run(run)
+    config = read_run_config(run)
     scenario = scenario or config["scenario"]
     get_scenario(scenario).seed_range(split)
     return EvalKey(_file_digest(checkpoint), scenario, scenario_digest(scenario), split), checkpoint, config
@@ -200,9 +207,7 @@ def recorded_run_episodes(run: Path, episodes: int = 200, seed: int = 0) -> tupl
     """(test episodes seed .. seed + episodes - 1, config) of a run's record: config.yaml and the
     eval.csv / eval.json its export wrote, kept where the weights are not (a campaign whose
     `committed:` folder keeps records only)."""
-    config = read_yaml(run / "config.yaml")
-    if not isinstance(config, dict) or not isinstance(config.get("scenario"), str):
-        raise UserInputError(f"{display(run / 'config.yaml')}: not a run's config (no scenario)")
+    config = read_run_config(run)
     seeds = list(range(seed, seed + episodes))
     return recorded_episodes(run / "eval.csv", run / "eval.json", config["scenario"], seeds), config
 

@@ -21,8 +21,9 @@ Building it (`train_prior`):
    NLL is not used: it does not predict closed-loop driving. The test split is never touched.
 
 A fitted prior is cached as data/<scenario>/prior_<key>.pt, the key hashing the prior settings, the
-observation settings and the demonstrations; a committed checkpoints/<scenario>/prior.pt with the
-same key is used as it is, so a fresh clone does not fit it again.
+observation settings and the demonstrations; a committed checkpoints/<scenario>/prior.pt (or the
+method's own checkpoints/<scenario>/<method>/prior.pt) with the same key is used as it is, so a fresh
+clone does not fit it again.
 """
 from __future__ import annotations
 
@@ -279,10 +280,16 @@ def keyed_demonstrations(config: dict, progress: bool = True) -> str:
 
 
 def _existing_prior(config: dict, key: str) -> Path | None:
-    """The committed prior if it has this key, else the cached one of this key, else None."""
-    committed = COMMITTED_DIR / config["scenario"] / "prior.pt"
-    if committed.is_file() and load_checkpoint(committed).get("fit_metrics", {}).get("key") == key:
-        return committed
+    """A committed prior of this key (the scenario's shared checkpoints/<scenario>/prior.pt, or the
+    one its method's exports share, checkpoints/<scenario>/<method>/prior.pt), else the cached one
+    of this key, else None."""
+    scenario_dir = COMMITTED_DIR / config["scenario"]
+    candidates = [scenario_dir / "prior.pt"]
+    if config.get("method"):
+        candidates.append(scenario_dir / str(config["method"]) / "prior.pt")
+    for committed in candidates:
+        if committed.is_file() and load_checkpoint(committed).get("fit_metrics", {}).get("key") == key:
+            return committed
     cached = _cached_prior(config, key)
     return cached if cached.is_file() else None
 

@@ -125,6 +125,9 @@ class Validator:
         what = {**key.meta(), "val": list(get_scenario(c["scenario"]).seed_range(VALIDATION_SPLIT)),
                 "seeds": self.settings.seeds(),
                 "obs_keys": list(self.obs_keys), "env": self._env_options()}
+        follow = self.config.get("gate", {}).get("follow_action", "mixture_mean")
+        if follow != "mixture_mean":  # absent for the mixture mean: starts stored before the setting keep their key
+            what["follow_action"] = follow
         digest = hashlib.sha256(json.dumps(what, sort_keys=True, default=str).encode()).hexdigest()[:16]
         return eval_store_dir() / f"start_{digest}.json"
 

@@ -8,6 +8,7 @@ import pytest
 import torch
 from helpers.sac_kl import random_obs, tiny_prior
 
+from dgmrl_sumo.agents.common import obs_to_tensors
 from dgmrl_sumo.agents.gate import (
     Gate,
     GateAgent,
@@ -279,3 +280,20 @@ def test_remembering_keeps_at_most_its_limit_of_observations():
         for o in (first, second, first, second):
             features(o)
     assert (memo.memo_hits, memo.memo_misses) == (1, 3)  # the second was never kept
+
+
+def test_following_the_slowest_member_takes_its_speed_and_keeps_the_features():
+    prior = tiny_prior()
+    obs = random_obs(4, np.random.default_rng(2))
+    mean_action, mean_feat = PriorFeatures(prior).batch(obs)
+    slow_action, slow_feat = PriorFeatures(prior, "slowest_member").batch(obs)
+    t, _ = obs_to_tensors(obs, prior.obs_keys, prior.spec, prior.device)
+    with torch.no_grad():
+        member_means = prior.member_distributions(t)[0]  # (K, B, act_dim)
+    slowest = member_means[:, :, 0].min(dim=0).values.clamp(-1, 1).numpy()
+    np.testing.assert_allclose(slow_action[:, 0], slowest, rtol=1e-6)
+    np.testing.assert_allclose(slow_action[:, 1:], mean_action[:, 1:], rtol=1e-6)  # the lane stays the mixture's
+    assert (slow_action[:, 0] <= mean_action[:, 0] + 1e-7).all() and (slow_action[:, 0] < mean_action[:, 0]).any()
+    np.testing.assert_array_equal(slow_feat, mean_feat)
+    with pytest.raises(UserInputError, match="gate.follow_action: must be one of mixture_mean, slowest_member"):
+        GateConfig.from_dict({"follow_action": "fastest"})

@@ -49,7 +49,7 @@ class RoadFeatures:
     prior = SimpleNamespace(spec={"t": ((), np.float32)}, obs_keys=("t",))
     calls: list[tuple[str, bool]] = []
 
-    def __init__(self, prior=None) -> None:
+    def __init__(self, prior=None, follow_action: str = "mixture_mean") -> None:
         self.inside = False
 
     @contextmanager

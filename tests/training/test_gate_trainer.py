@@ -132,6 +132,9 @@ def test_the_seeds_of_one_prior_drive_its_start_once_and_record_it_alike(road, t
     RoadEnv.splits.clear()
     road("other_seeds", "select.starts=[0,9]", store="shared")
     assert RoadEnv.splits.count("val") == first_val
+    RoadEnv.splits.clear()
+    road("slowest", "gate.follow_action=slowest_member", store="shared")  # the same prior, driven otherwise
+    assert RoadEnv.splits.count("val") == first_val
 
 
 @pytest.mark.parametrize("setting, message", [

@@ -46,6 +46,10 @@ def test_dagger_rounds_grow_the_data_and_choose_on_training_traffic(data_dirs, m
     assert committed == data_dirs / "checkpoints" / "roundabout_easy" / "prior.pt"
     path.unlink()  # not the cache: the committed file serves
     assert pipeline.ensure_prior(config, progress=False)[1] == committed
+    method_prior = data_dirs / "checkpoints" / "roundabout_easy" / config["method"] / "prior.pt"
+    method_prior.parent.mkdir()
+    committed.rename(method_prior)  # the copy a method's exports share serves that method too
+    assert pipeline.ensure_prior(config, progress=False)[1] == method_prior
     other = tiny_config(**{"prior.label_noise": 0.05})
     with pytest.raises(pytest.fail.Exception):
         pipeline.ensure_prior(other, progress=False)

@@ -280,13 +280,12 @@ def keyed_demonstrations(config: dict, progress: bool = True) -> str:
 
 
 def _existing_prior(config: dict, key: str) -> Path | None:
-    """A committed prior of this key (the scenario's shared checkpoints/<scenario>/prior.pt, or the
-    one its method's exports share, checkpoints/<scenario>/<method>/prior.pt), else the cached one
-    of this key, else None."""
+    """A committed prior of this key (the scenario's shared checkpoints/<scenario>/prior.pt, or one
+    that a method's exports share, checkpoints/<scenario>/<method>/prior.pt: a method whose prior
+    settings are another's uses that one), else the cached one of this key, else None."""
     scenario_dir = COMMITTED_DIR / config["scenario"]
-    candidates = [scenario_dir / "prior.pt"]
-    if config.get("method"):
-        candidates.append(scenario_dir / str(config["method"]) / "prior.pt")
+    own = scenario_dir / str(config.get("method")) / "prior.pt"
+    candidates = [scenario_dir / "prior.pt", own, *sorted(set(scenario_dir.glob("*/prior.pt")) - {own})]
     for committed in candidates:
         if committed.is_file() and load_checkpoint(committed).get("fit_metrics", {}).get("key") == key:
             return committed

@@ -50,6 +50,7 @@ def test_dagger_rounds_grow_the_data_and_choose_on_training_traffic(data_dirs, m
     method_prior.parent.mkdir()
     committed.rename(method_prior)  # the copy a method's exports share serves that method too
     assert pipeline.ensure_prior(config, progress=False)[1] == method_prior
+    assert pipeline.ensure_prior(tiny_config("eprl"), progress=False)[1] == method_prior  # and one of its settings
     other = tiny_config(**{"prior.label_noise": 0.05})
     with pytest.raises(pytest.fail.Exception):
         pipeline.ensure_prior(other, progress=False)

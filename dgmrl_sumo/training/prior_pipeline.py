@@ -21,9 +21,9 @@ Building it (`train_prior`):
    NLL is not used: it does not predict closed-loop driving. The test split is never touched.
 
 A fitted prior is cached as data/<scenario>/prior_<key>.pt, the key hashing the prior settings, the
-observation settings and the demonstrations; a committed checkpoints/<scenario>/prior.pt (or the
-method's own checkpoints/<scenario>/<method>/prior.pt) with the same key is used as it is, so a fresh
-clone does not fit it again.
+observation settings and the demonstrations; a committed checkpoints/<scenario>/prior.pt (or any
+method's checkpoints/<scenario>/<method>/prior.pt, its own first) with the same key is used as it
+is, so a fresh clone does not fit it again.
 """
 from __future__ import annotations
 

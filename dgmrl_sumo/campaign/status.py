@@ -144,7 +144,8 @@ def run_status(spec: RunSpec, committed: Path | None = None) -> RunStatus:
     tested = _complete_evaluation(run_dir, spec.eval_episodes) if trained else None
     status = RunStatus(spec, "pending", min(steps, spec.steps), wall, success_20, _success(tested) if tested else None,
                        best_validation=_chosen_validation(run_dir))
-    export = _matching_export(spec, committed) if committed is not None and not (trained and tested) else None
+    looked_up = committed is not None and not locked and not (trained and tested)  # an export can decide only then
+    export = _matching_export(spec, committed) if looked_up else None
     if locked:
         who = holder(run_dir) or state
         status.state, status.note = "running", f"on {who.get('host', '?')} (pid {who.get('pid', '?')})"

@@ -116,7 +116,7 @@ gate:                     # family gate: a double DQN over options on the frozen
   hidden: 256             # width of each head's two hidden layers
   override_cost: 0.01     # subtracted from the learned reward of every decision that overrides the prior
   time_aware: false       # true: the gate also sees the share of the episode left and its run of overrides
-  follow_action: mixture_mean  # what follow drives: mixture_mean (eq. 11) | slowest_member (its speed the lowest member's)
+  follow_action: mixture_mean  # what follow drives: mixture_mean (eq. 11) | slowest_member (its speed the lowest member's) | auto (whichever the prior alone drives better on validation; the run's follow_action.json)
   gamma: 0.99             # per simulation step (gamma^steps per option)
   n_step: 4               # options per target
   lr: 3.0e-4

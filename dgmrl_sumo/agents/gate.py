@@ -41,6 +41,9 @@ OPTION_ACTIONS = {"stop": np.array([-1.0, 0.0], np.float32), "go": np.array([1.0
 OPTIONS = ("follow", *OPTION_ACTIONS)
 # What `follow` drives: the prior's mixture mean (eq. 11), or that with the slowest member's speed.
 FOLLOW_ACTIONS = ("mixture_mean", "slowest_member")
+# `auto`: the one of FOLLOW_ACTIONS whose prior alone drives the validation episodes better (training.gate)
+FOLLOW_AUTO = "auto"
+FOLLOW_CHOICE_FILE = "follow_action.json"  # in the run folder: the rule `auto` chose, and each rule's validation
 
 
 @dataclass
@@ -74,8 +77,8 @@ class GateConfig(ConfigSection):
                 or any(o not in OPTIONS for o in self.options):
             raise UserInputError(f"gate.options: must start with follow and name each of {', '.join(OPTIONS)} "
                                  f"at most once, got {list(self.options)}")
-        if self.follow_action not in FOLLOW_ACTIONS:
-            raise UserInputError(f"gate.follow_action: must be one of {', '.join(FOLLOW_ACTIONS)}, "
+        if self.follow_action not in (*FOLLOW_ACTIONS, FOLLOW_AUTO):
+            raise UserInputError(f"gate.follow_action: must be one of {', '.join((*FOLLOW_ACTIONS, FOLLOW_AUTO))}, "
                                  f"got {self.follow_action!r}")
         for name in ("hold", "heads", "hidden", "n_step", "batch_size", "buffer_size"):
             value = getattr(self, name)
@@ -120,6 +123,9 @@ class PriorFeatures:
     MEMO_LIMIT = 100_000  # observations kept (a few hundred MB of features); later ones are not
 
     def __init__(self, prior: ExpertPrior, follow_action: str = "mixture_mean") -> None:
+        if follow_action not in FOLLOW_ACTIONS:
+            raise UserInputError(f"gate.follow_action: {follow_action!r} is chosen by a training run on validation "
+                                 f"traffic; a gate driven outside one needs one of {', '.join(FOLLOW_ACTIONS)}")
         self.prior = prior.eval()
         self.slowest_member = follow_action == "slowest_member"
         self.dim = len(prior.members) * prior.members[0].encoder.out_dim + 2 * prior.act_dim

@@ -8,6 +8,7 @@ from pathlib import Path
 
 from dgmrl_sumo.agents.common import atomic_torch_save, load_checkpoint
 from dgmrl_sumo.agents.factory import family_of
+from dgmrl_sumo.agents.gate import FOLLOW_CHOICE_FILE
 from dgmrl_sumo.core.errors import UserInputError
 from dgmrl_sumo.core.paths import display
 
@@ -24,7 +25,7 @@ def checkpoint_of_run(run: str | Path) -> Path:
 
 def export_run(run: str | Path, out: str | Path, checkpoint: str = "best.pt") -> Path:
     """Copy a run's config, training log, validation history (evaluations.csv, what chose best.pt),
-    prior and a checkpoint to `out`, the checkpoint's agent cut to what
+    a gate's choice of acting rule (where `auto` made one), prior and a checkpoint to `out`, the checkpoint's agent cut to what
     it acts with (the agent class's ``acting_state``: e.g. SAC-KL's encoder and actor, not its
     target encoder, Q1, Q2, V, target V or optimisers).
 
@@ -39,7 +40,7 @@ def export_run(run: str | Path, out: str | Path, checkpoint: str = "best.pt") ->
     slim = {k: v for k, v in ck.items() if k in ("format", "config", "step", "episodes", "best_score")}
     slim["agent"] = family_of(ck["config"]).agent_class.acting_state(ck["agent"])
     (out / "checkpoints").mkdir(parents=True, exist_ok=True)
-    for name in ("config.yaml", "training_log.csv", "evaluations.csv", "prior.pt"):
+    for name in ("config.yaml", "training_log.csv", "evaluations.csv", FOLLOW_CHOICE_FILE, "prior.pt"):
         src, dst = run / name, out / name
         if src.is_file() and not (dst.exists() and dst.samefile(src)):  # out may be run itself
             if dst.is_symlink():  # a shared prior from an earlier export: never write through it

@@ -63,10 +63,13 @@ PRIOR_ROW = "prior"  # a scenario's committed expert prior, driving alone
 OTHER_METHODS = {"dgmrl_gate": "DGMRL, gate recipe (not in the paper)", "eprl_gate": "EPRL, gate recipe (not in the paper)",
                  "dgmrl_cautious_gate": "DGMRL, cautious gate recipe (not in the paper)",
                  "eprl_cautious_gate": "EPRL, cautious gate recipe (not in the paper)",
+                 "dgmrl_auto_gate": "DGMRL, cautious gate, acting rule chosen on validation (not in the paper)",
+                 "eprl_auto_gate": "EPRL, cautious gate, acting rule chosen on validation (not in the paper)",
                  "prior_gate": "prior gate (not in the paper)", "gail_val": "GAIL, best.pt chosen on validation",
                  "ppo_val": "PPO, best.pt chosen on validation", "sac_lstm_val": "SAC, best.pt chosen on validation"}
 ROW_LABELS = {PRIOR_ROW: "expert prior alone", **TABLE1_METHODS, **OTHER_METHODS}
-HEAD_TO_HEAD = (("dgmrl", "eprl"), ("dgmrl_gate", "eprl_gate"), ("dgmrl_cautious_gate", "eprl_cautious_gate"))  # the paper's key claim, on the same seeds and episodes
+HEAD_TO_HEAD = (("dgmrl", "eprl"), ("dgmrl_gate", "eprl_gate"), ("dgmrl_cautious_gate", "eprl_cautious_gate"),
+                ("dgmrl_auto_gate", "eprl_auto_gate"))  # the paper's key claim, on the same seeds and episodes
 PAPER_DIR = EXPERIMENTS_DIR / "paper_reference"
 
 

@@ -18,6 +18,7 @@ import json
 import random
 import shutil
 import time
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -28,6 +29,9 @@ from tqdm import tqdm
 from dgmrl_sumo.agents.common import atomic_torch_save, load_checkpoint
 from dgmrl_sumo.agents.factory import episode_steps_of, family_of, obs_keys_of
 from dgmrl_sumo.agents.gate import (
+    FOLLOW_ACTIONS,
+    FOLLOW_AUTO,
+    FOLLOW_CHOICE_FILE,
     GateAgent,
     NStepReplay,
     make_gate_q,
@@ -78,6 +82,10 @@ class GateTrainer:
         self.run_dir.mkdir(parents=True, exist_ok=True)
         self.ckpt_dir.mkdir(exist_ok=True)
         run_prior = self._prior_file()
+        self.select = SelectConfig.from_dict(c.get("select"))
+        self.validator = Validator(c, obs_keys_of(c), self.select)
+        if g.follow_action == FOLLOW_AUTO:  # before the seeding: the choice's networks must not shift the run's
+            self.cfg = g = replace(g, follow_action=self._choose_follow_action(run_prior))
         seed_everything(c["seed"])  # then the prior's and the gate's networks, in that order, as every run of this seed
         prior = ExpertPrior.load(run_prior, device=self.device)
         self.agent = GateAgent.over(prior, g, self.max_episode)
@@ -87,8 +95,6 @@ class GateTrainer:
         self.opt = torch.optim.Adam(self.q.parameters(), lr=g.lr)
         self.replay = NStepReplay(g.buffer_size, self.gate.in_dim, g.gamma, g.n_step)
         self.rng = np.random.default_rng(c["seed"])
-        self.select = SelectConfig.from_dict(c.get("select"))
-        self.validator = Validator(c, obs_keys_of(c), self.select)
         self.counters = {"step": 0, "updates": 0, "episodes": 0, "next_eval": int(self.select.every),
                          "wall_s": 0.0, "validated": False}
         self.recent: list[tuple[float, bool]] = []
@@ -101,6 +107,26 @@ class GateTrainer:
 
         self.writer = SummaryWriter(log_dir=str(self.run_dir / "tb"),
                                     purge_step=self.counters["step"] if self.resume else None)
+
+    def _choose_follow_action(self, run_prior: Path) -> str:
+        """`gate.follow_action: auto`: the acting rule whose prior alone succeeds more often on the
+        validation episodes (ties to the first of FOLLOW_ACTIONS), kept in follow_action.json; a
+        resumed run reads it there. Each rule's episodes come from the evaluation store when driven before."""
+        chosen_file = self.run_dir / FOLLOW_CHOICE_FILE
+        if self.resume and chosen_file.is_file():
+            chosen = json.loads(chosen_file.read_text())["chosen"]
+            if chosen in FOLLOW_ACTIONS:
+                return chosen
+        prior = ExpertPrior.load(run_prior, device=self.device)
+        rows = {}
+        for rule in FOLLOW_ACTIONS:
+            agent = GateAgent.over(prior, replace(self.cfg, follow_action=rule), self.max_episode)
+            with agent.gate.features.remembering():
+                rows[rule] = self.validator.start_row(agent, run_prior, rule)
+        self.validator.close()
+        chosen = max(FOLLOW_ACTIONS, key=lambda rule: rows[rule]["success_rate"])  # max keeps the first of equals
+        atomic_write_text(chosen_file, json.dumps({"chosen": chosen, "validation": rows}, indent=1) + "\n")
+        return chosen
 
     # --- checkpoints --------------------------------------------------------------------------
     def _agent_state(self) -> dict[str, Any]:
@@ -154,7 +180,8 @@ class GateTrainer:
         c = self.counters
         with self.gate.features.remembering() as memo:  # the same episodes each time: the prior's states recur
             if c["updates"] == 0 and c["step"] == 0:  # the untrained gate drives as its prior: kept in the store
-                row, is_best = self.validator.evaluate_start(self.agent, self.run_dir / "prior.pt")
+                row, is_best = self.validator.evaluate_start(self.agent, self.run_dir / "prior.pt",
+                                                             self.cfg.follow_action)
             else:
                 row, is_best = self.validator.evaluate(self.agent, c["step"])
         self.validator.close()  # libsumo: the training env opens next

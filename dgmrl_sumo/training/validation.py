@@ -94,40 +94,48 @@ class Validator:
 
     def evaluate(self, agent, step: int) -> tuple[dict, bool]:
         """Evaluate `agent` now; (its history row, whether it is the new best)."""
-        policy, env = AgentPolicy(agent, self.config, source=None), self.env()
-        results = [run_episode(env, policy, seed) for seed in self.settings.seeds()]
-        summary = summarise(results)
-        row = {"step": int(step), "episodes": len(results),
-               **{k: round(float(summary[k]), 4) for k in EVALUATION_COLUMNS[2:]}}
+        row = self._drive(agent, step)
         self.history.append(row)
         return row, self.best is row
 
-    def evaluate_start(self, agent, prior_file: Path) -> tuple[dict, bool]:
-        """Evaluate an untrained gate, which drives exactly as its prior (`prior_file`), at step 0:
-        from the evaluation store where these episodes were driven before, else driven and stored."""
-        stored = self._start_file(prior_file)
+    def _drive(self, agent, step: int) -> dict:
+        """`agent` on every validation seed: the evaluation row of `step`."""
+        policy, env = AgentPolicy(agent, self.config, source=None), self.env()
+        results = [run_episode(env, policy, seed) for seed in self.settings.seeds()]
+        summary = summarise(results)
+        return {"step": int(step), "episodes": len(results),
+                **{k: round(float(summary[k]), 4) for k in EVALUATION_COLUMNS[2:]}}
+
+    def evaluate_start(self, agent, prior_file: Path, follow_action: str = "mixture_mean") -> tuple[dict, bool]:
+        """Evaluate an untrained gate, which drives exactly as its prior (`prior_file`) acting by
+        `follow_action`, at step 0; (its history row, whether it is the new best)."""
+        row = self.start_row(agent, prior_file, follow_action)
+        self.history.append(row)
+        return row, self.best is row
+
+    def start_row(self, agent, prior_file: Path, follow_action: str = "mixture_mean") -> dict:
+        """The step-0 evaluation row of an untrained gate (see evaluate_start), not added to the
+        history: from the evaluation store where these episodes were driven before, else driven and stored."""
+        stored = self._start_file(prior_file, follow_action)
         row = _read_start_row(stored)
         if row is None:
-            row, _ = self.evaluate(agent, 0)
+            row = self._drive(agent, 0)
             try:
                 stored.parent.mkdir(parents=True, exist_ok=True)
                 atomic_write_text(stored, json.dumps(row))
             except OSError:  # the store is a cache: a run goes on without it
                 pass
-        else:
-            self.history.append(row)
-        return row, self.best is row
+        return row
 
-    def _start_file(self, prior_file: Path) -> Path:
+    def _start_file(self, prior_file: Path, follow_action: str) -> Path:
         """Where the store keeps a prior's step-0 validation under this run's validation settings."""
         c = self.config
         key = prior_eval_key(Path(prior_file), c["scenario"], VALIDATION_SPLIT)  # the prior's and the scenario's digests
         what = {**key.meta(), "val": list(get_scenario(c["scenario"]).seed_range(VALIDATION_SPLIT)),
                 "seeds": self.settings.seeds(),
                 "obs_keys": list(self.obs_keys), "env": self._env_options()}
-        follow = self.config.get("gate", {}).get("follow_action", "mixture_mean")
-        if follow != "mixture_mean":  # absent for the mixture mean: starts stored before the setting keep their key
-            what["follow_action"] = follow
+        if follow_action != "mixture_mean":  # absent for the mixture mean: starts stored before the setting keep their key
+            what["follow_action"] = follow_action
         digest = hashlib.sha256(json.dumps(what, sort_keys=True, default=str).encode()).hexdigest()[:16]
         return eval_store_dir() / f"start_{digest}.json"
 

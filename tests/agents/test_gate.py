@@ -295,5 +295,5 @@ def test_following_the_slowest_member_takes_its_speed_and_keeps_the_features():
     np.testing.assert_allclose(slow_action[:, 1:], mean_action[:, 1:], rtol=1e-6)  # the lane stays the mixture's
     assert (slow_action[:, 0] <= mean_action[:, 0] + 1e-7).all() and (slow_action[:, 0] < mean_action[:, 0]).any()
     np.testing.assert_array_equal(slow_feat, mean_feat)
-    with pytest.raises(UserInputError, match="gate.follow_action: must be one of mixture_mean, slowest_member"):
+    with pytest.raises(UserInputError, match="gate.follow_action: must be one of mixture_mean, slowest_member, auto"):
         GateConfig.from_dict({"follow_action": "fastest"})

@@ -42,15 +42,18 @@ class RoadEnv:
 
 
 class RoadFeatures:
-    """The prior on the fake road: it asks for speed 0.3 everywhere; features of (t, kind). `calls`
-    holds, per call, the split of the episode under way and whether it came inside `remembering()`."""
+    """The prior on the fake road: it asks for the speed `speeds` gives its acting rule (0.3 for both
+    unless a test sets them) everywhere; features of (t, kind). `calls` holds, per call, the split of
+    the episode under way and whether it came inside `remembering()`."""
 
     dim = 4
     prior = SimpleNamespace(spec={"t": ((), np.float32)}, obs_keys=("t",))
     calls: list[tuple[str, bool]] = []
+    speeds = {"mixture_mean": 0.3, "slowest_member": 0.3}
 
     def __init__(self, prior=None, follow_action: str = "mixture_mean") -> None:
         self.inside = False
+        self.speed = RoadFeatures.speeds[follow_action]
 
     @contextmanager
     def remembering(self):
@@ -63,4 +66,4 @@ class RoadFeatures:
     def __call__(self, obs):
         RoadFeatures.calls.append((RoadEnv.splits[-1], self.inside))
         t, kind = obs
-        return np.array([0.3, 0.0], np.float32), np.array([t / 30, kind, 1 - t / 30, 0.5], np.float32)
+        return np.array([self.speed, 0.0], np.float32), np.array([t / 30, kind, 1 - t / 30, 0.5], np.float32)

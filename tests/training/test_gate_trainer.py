@@ -4,6 +4,8 @@ honour refused before a run folder exists; and on SUMO, `train --algo prior_gate
 `evaluate` and `load_policy` drive like its validation did."""
 import argparse
 import importlib.util
+import json
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -13,6 +15,7 @@ from helpers.gate_road import RoadEnv, RoadFeatures
 
 from dgmrl_sumo.agents import gate as gate_agents
 from dgmrl_sumo.agents.common import load_checkpoint
+from dgmrl_sumo.agents.run_files import export_run
 from dgmrl_sumo.core.config import load_config
 from dgmrl_sumo.core.errors import UserInputError
 from dgmrl_sumo.core.paths import PROJECT_ROOT
@@ -135,6 +138,47 @@ def test_the_seeds_of_one_prior_drive_its_start_once_and_record_it_alike(road, t
     RoadEnv.splits.clear()
     road("slowest", "gate.follow_action=slowest_member", store="shared")  # the same prior, driven otherwise
     assert RoadEnv.splits.count("val") == first_val
+
+
+# the rule's speeds on the fake road: -0.6 times out everywhere, 1.0 crashes on every third seed
+@pytest.mark.parametrize("speeds, chosen", [({"mixture_mean": 0.3, "slowest_member": -0.6}, "mixture_mean"),
+                                            ({"mixture_mean": 1.0, "slowest_member": 0.3}, "slowest_member"),
+                                            ({"mixture_mean": 0.3, "slowest_member": 0.3}, "mixture_mean")])  # a tie
+def test_auto_follows_the_rule_whose_prior_validates_better_and_trains_as_that_rule_would(road, monkeypatch,
+                                                                                          speeds, chosen):
+    monkeypatch.setattr(RoadFeatures, "speeds", speeds)
+    _, _, auto = road("auto", "gate.follow_action=auto", store="shared")
+    choice = json.loads((auto / gate_agents.FOLLOW_CHOICE_FILE).read_text())
+    assert choice["chosen"] == chosen and set(choice["validation"]) == {"mixture_mean", "slowest_member"}
+    assert f"0,4,{choice['validation'][chosen]['success_rate']}" in (auto / "evaluations.csv").read_text()
+    assert load_checkpoint(auto / "checkpoints" / "best.pt")["agent"]["config"]["follow_action"] == chosen
+    assert "follow_action: auto" in (auto / "config.yaml").read_text()  # the setting; the choice is the file's
+    _, _, fixed = road("fixed", f"gate.follow_action={chosen}", store="shared")
+    assert run_record(auto) == run_record(fixed)
+    exported = export_run(auto, auto.parent / "exported")  # the record keeps the choice
+    assert json.loads((exported / gate_agents.FOLLOW_CHOICE_FILE).read_text()) == choice
+
+
+def test_a_killed_auto_run_resumes_with_the_rule_it_chose_without_choosing_again(road, monkeypatch):
+    monkeypatch.setattr(RoadFeatures, "speeds", {"mixture_mean": 1.0, "slowest_member": 0.3})
+    _, _, whole_run = road("whole", "gate.follow_action=auto")
+    RoadEnv.resets, RoadEnv.crash_at_reset = 0, RoadEnv.resets * 2 // 3
+    with pytest.raises(KeyboardInterrupt):
+        road("killed", "gate.follow_action=auto")
+    RoadEnv.crash_at_reset = None
+
+    def choose_again(*args, **kwargs):
+        raise AssertionError("a resumed run drove its start again")
+
+    monkeypatch.setattr(validation.Validator, "start_row", choose_again)
+    _, _, resumed = road("killed", "gate.follow_action=auto", resume=True)
+    assert run_record(resumed) == run_record(whole_run)
+
+
+def test_a_gate_outside_a_training_run_refuses_auto_by_name():
+    prior = SimpleNamespace(eval=lambda: prior)
+    with pytest.raises(UserInputError, match="gate.follow_action: 'auto' is chosen by a training run"):
+        gate_agents.PriorFeatures(prior, "auto")
 
 
 @pytest.mark.parametrize("setting, message", [

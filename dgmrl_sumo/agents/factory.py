@@ -8,12 +8,12 @@ higher layer). Everything else asks this module: build_agent, obs_keys_of, load_
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import torch
 
-from dgmrl_sumo.agents.gate import GateAgent, GateConfig, check_gate_run
+from dgmrl_sumo.agents.gate import FOLLOW_ACTIONS, FOLLOW_AUTO, GateAgent, GateConfig, check_gate_run
 from dgmrl_sumo.agents.ppo import PPOAgent, PPOConfig
 from dgmrl_sumo.agents.sac_kl import SACKL, SACKLConfig
 from dgmrl_sumo.core.config_section import ConfigSection
@@ -58,10 +58,13 @@ def _build_ppo(config: dict, obs_space, prior, device):
 
 
 def _build_gate(config: dict, obs_space, prior, device):
-    """The untrained gate over `prior` (it follows the prior everywhere)."""
+    """The untrained gate over `prior` (it follows the prior everywhere; with `gate.follow_action:
+    auto`, which a training run resolves on validation traffic, by the mixture mean until then)."""
     if prior is None:
         raise UserInputError("gate: acts on the scenario's expert prior; build it with one")
     cfg = GateConfig.from_dict(config["gate"], seed=int(config["seed"]))
+    if cfg.follow_action == FOLLOW_AUTO:
+        cfg = replace(cfg, follow_action=FOLLOW_ACTIONS[0])
     return GateAgent.over(prior, cfg, episode_steps_of(config))
 
 

@@ -5,7 +5,7 @@ PY := $(VENV)/bin/python
 # CPU build by default (fast, small). For a CUDA GPU: make install TORCH_SPEC=torch
 TORCH_SPEC ?= torch==2.13.0
 SCEN ?= left_turn
-ALGO ?=                # train: the CLI's default (prior_gate, the best measured); dgmrl: the paper's
+ALGO ?=                # train: the CLI's default (dgmrl_auto_gate, the best measured); dgmrl: the paper's
 SEED ?= 0
 STEPS ?=
 OUT ?=

@@ -16,8 +16,8 @@ from dgmrl_sumo.scenarios.catalogue import scenario_names
 EXIT_USER_ERROR = 2
 EXIT_FAILED = 1
 # What `train` (and so `make train`) runs without --algo: the best measured recipe, by the rule
-# of docs/notebook/2026-12-18-recipe-screening.md, round 19 (the paper's method is --algo dgmrl).
-DEFAULT_TRAIN_ALGO = "prior_gate"
+# of docs/notebook/2026-12-18-recipe-screening.md, round 24 (the paper's method is --algo dgmrl).
+DEFAULT_TRAIN_ALGO = "dgmrl_auto_gate"
 
 
 class _HelpFormatter(argparse.HelpFormatter):

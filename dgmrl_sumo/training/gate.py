@@ -113,8 +113,11 @@ class GateTrainer:
         validation episodes (ties to the first of FOLLOW_ACTIONS), kept in follow_action.json; a
         resumed run reads it there. Each rule's episodes come from the evaluation store when driven before."""
         chosen_file = self.run_dir / FOLLOW_CHOICE_FILE
-        if self.resume and chosen_file.is_file():
-            chosen = json.loads(chosen_file.read_text())["chosen"]
+        if self.resume:
+            try:
+                chosen = json.loads(chosen_file.read_text())["chosen"]
+            except (OSError, ValueError, KeyError, TypeError):  # absent or damaged: chosen again, from the store
+                chosen = None
             if chosen in FOLLOW_ACTIONS:
                 return chosen
         prior = ExpertPrior.load(run_prior, device=self.device)

@@ -159,20 +159,25 @@ def test_auto_follows_the_rule_whose_prior_validates_better_and_trains_as_that_r
     assert json.loads((exported / gate_agents.FOLLOW_CHOICE_FILE).read_text()) == choice
 
 
-def test_a_killed_auto_run_resumes_with_the_rule_it_chose_without_choosing_again(road, monkeypatch):
+@pytest.mark.parametrize("damaged", [False, True])  # with its follow_action.json damaged it chooses again
+def test_a_killed_auto_run_resumes_with_the_rule_it_chose_without_choosing_again(road, monkeypatch, damaged):
     monkeypatch.setattr(RoadFeatures, "speeds", {"mixture_mean": 1.0, "slowest_member": 0.3})
     _, _, whole_run = road("whole", "gate.follow_action=auto")
     RoadEnv.resets, RoadEnv.crash_at_reset = 0, RoadEnv.resets * 2 // 3
     with pytest.raises(KeyboardInterrupt):
         road("killed", "gate.follow_action=auto")
     RoadEnv.crash_at_reset = None
+    choice_file = whole_run.parent / "killed" / gate_agents.FOLLOW_CHOICE_FILE
+    if damaged:
+        choice_file.write_text('{"chosen": ')
+    else:
+        def choose_again(*args, **kwargs):
+            raise AssertionError("a resumed run drove its start again")
 
-    def choose_again(*args, **kwargs):
-        raise AssertionError("a resumed run drove its start again")
-
-    monkeypatch.setattr(validation.Validator, "start_row", choose_again)
+        monkeypatch.setattr(validation.Validator, "start_row", choose_again)
     _, _, resumed = road("killed", "gate.follow_action=auto", resume=True)
     assert run_record(resumed) == run_record(whole_run)
+    assert json.loads(choice_file.read_text())["chosen"] == "slowest_member"
 
 
 def test_a_gate_outside_a_training_run_refuses_auto_by_name():

@@ -43,6 +43,7 @@ OPTIONS = ("follow", *OPTION_ACTIONS)
 FOLLOW_ACTIONS = ("mixture_mean", "slowest_member")
 # `auto`: the one of FOLLOW_ACTIONS whose prior alone drives the validation episodes better (training.gate)
 FOLLOW_AUTO = "auto"
+FOLLOW_SETTINGS = (*FOLLOW_ACTIONS, FOLLOW_AUTO)  # what gate.follow_action accepts
 FOLLOW_CHOICE_FILE = "follow_action.json"  # in the run folder: the rule `auto` chose, and each rule's validation
 
 
@@ -77,8 +78,8 @@ class GateConfig(ConfigSection):
                 or any(o not in OPTIONS for o in self.options):
             raise UserInputError(f"gate.options: must start with follow and name each of {', '.join(OPTIONS)} "
                                  f"at most once, got {list(self.options)}")
-        if self.follow_action not in (*FOLLOW_ACTIONS, FOLLOW_AUTO):
-            raise UserInputError(f"gate.follow_action: must be one of {', '.join((*FOLLOW_ACTIONS, FOLLOW_AUTO))}, "
+        if self.follow_action not in FOLLOW_SETTINGS:
+            raise UserInputError(f"gate.follow_action: must be one of {', '.join(FOLLOW_SETTINGS)}, "
                                  f"got {self.follow_action!r}")
         for name in ("hold", "heads", "hidden", "n_step", "batch_size", "buffer_size"):
             value = getattr(self, name)

@@ -106,14 +106,14 @@ class Validator:
         return {"step": int(step), "episodes": len(results),
                 **{k: round(float(summary[k]), 4) for k in EVALUATION_COLUMNS[2:]}}
 
-    def evaluate_start(self, agent, prior_file: Path, follow_action: str = "mixture_mean") -> tuple[dict, bool]:
+    def evaluate_start(self, agent, prior_file: Path, follow_action: str) -> tuple[dict, bool]:
         """Evaluate an untrained gate, which drives exactly as its prior (`prior_file`) acting by
         `follow_action`, at step 0; (its history row, whether it is the new best)."""
         row = self.start_row(agent, prior_file, follow_action)
         self.history.append(row)
         return row, self.best is row
 
-    def start_row(self, agent, prior_file: Path, follow_action: str = "mixture_mean") -> dict:
+    def start_row(self, agent, prior_file: Path, follow_action: str) -> dict:
         """The step-0 evaluation row of an untrained gate (see evaluate_start), not added to the
         history: from the evaluation store where these episodes were driven before, else driven and stored."""
         stored = self._start_file(prior_file, follow_action)
